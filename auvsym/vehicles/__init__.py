@@ -464,6 +464,14 @@ def vehicle_from_mapping(data: Any, where: str = "vehicle") -> Vehicle:
             f"{', '.join(sorted(MODEL_FORMS))}"
         )
     form = data["model_form"]
+    if form == "linear":
+        from .linear import LinearFile, LinearVehicle
+
+        try:
+            parsed = LinearFile.model_validate(data)
+        except ValidationError as exc:
+            raise ConfigError(_pydantic_message(where, exc, LinearFile)) from None
+        return LinearVehicle(parsed, where)
     try:
         cls = get_model_form(form if isinstance(form, str) else repr(form))
     except ConfigError as exc:

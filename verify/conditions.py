@@ -1,0 +1,280 @@
+"""The conditions (35) of Theorem 2, the k_B split, the region of attraction, suggested gains.
+
+SPEC section 7. Scalar theorem, vector gains (SPEC section 5): the conditions use the smallest
+element of k1, k_s, alpha, beta; per-axis versions of (35a) are reported beside them. (35c) is
+decided in its corrected form ``alpha > beta2 + Jbar^2 / (4 k_B)``; the printed form with the minus
+sign is reported too (docs/derivation.md, D6).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+__all__ = ["Condition", "Verdict", "check", "best_split", "initial_y", "SUGGEST_MARGIN"]
+
+#: Suggested gains exceed the required values by this factor.
+SUGGEST_MARGIN = 1.05
+#: beta2 is chosen this much above zeta5 (35b asks for strict inequality).
+BETA2_MARGIN = 1.0 + 1e-6
+
+
+def _num(x):
+    if x is None:
+        return None
+    x = float(x)
+    return x if math.isfinite(x) else ("inf" if x > 0 else "-inf")
+
+
+@dataclass(frozen=True)
+class Condition:
+    """One condition: ``lhs > rhs``; ``certain`` says whether the verdict cannot change with
+    the true sups (holds on certified bounds, or fails already on estimates)."""
+
+    id: str
+    text: str
+    lhs: float
+    rhs: float
+    holds: bool
+    certain: bool
+    basis: str
+    note: str = ""
+
+    @property
+    def margin(self) -> float:
+        return self.lhs - self.rhs
+
+    def to_dict(self) -> dict:
+        return {"id": self.id, "text": self.text, "lhs": _num(self.lhs), "rhs": _num(self.rhs),
+                "margin": _num(self.margin), "holds": bool(self.holds),
+                "certain": bool(self.certain), "basis": self.basis, "note": self.note}
+
+
+@dataclass
+class Verdict:
+    conditions: list[Condition]
+    per_axis: list[dict]
+    choices: dict
+    suggested: dict
+    y0: dict
+    notes: list[str] = field(default_factory=list)
+    decide_on: str = "euclidean"
+
+    @property
+    def holds(self) -> bool:
+        ids = {"35a", "35b", "35c", "35d"}
+        ok = all(c.holds for c in self.conditions if c.id in ids)
+        if self.decide_on == "componentwise":
+            ok = all(c.holds for c in self.conditions if c.id in ids - {"35a"}) and \
+                all(a["holds"] for a in self.per_axis)
+        return ok
+
+    @property
+    def certain(self) -> bool:
+        ids = {"35a", "35b", "35c", "35d"}
+        relevant = [c for c in self.conditions if c.id in ids]
+        if self.holds:
+            return all(c.certain for c in relevant)
+        return any((not c.holds) and c.certain for c in relevant)
+
+    def to_dict(self) -> dict:
+        return {"conditions": [c.to_dict() for c in self.conditions],
+                "per_axis": self.per_axis, "choices": self.choices,
+                "suggested": self.suggested, "y0": self.y0, "notes": self.notes,
+                "verdict": "holds" if self.holds else "fails", "certain": self.certain,
+                "decided_on": self.decide_on}
+
+
+def lambda1(k1_min: float, alpha: float, beta2: float, jbar: float, k_B: float) -> float:
+    """lambda1 = min{k_A, alpha - beta2 - Jbar^2/(4 k_B), 1}, k_A = k1 - k_B (44)."""
+    return min(k1_min - k_B, alpha - beta2 - jbar**2 / (4 * k_B), 1.0)
+
+
+def best_split(k1_min: float, alpha: float, beta2: float, jbar: float) -> tuple[float, float]:
+    """k_B in (0, k1_min) maximising lambda1; returns (k_B, lambda1)."""
+    f = lambda kb: -lambda1(k1_min, alpha, beta2, jbar, kb)  # noqa: E731
+    res = minimize_scalar(f, bounds=(1e-9 * k1_min, k1_min * (1 - 1e-9)), method="bounded",
+                          options={"xatol": 1e-12 * k1_min})
+    grid = np.linspace(1e-6, 1 - 1e-6, 2001) * k1_min
+    vals = [-f(k) for k in grid]
+    i = int(np.argmax(vals))
+    kb = float(res.x) if -res.fun >= vals[i] else float(grid[i])
+    return kb, lambda1(k1_min, alpha, beta2, jbar, kb)
+
+
+def initial_y(problem, bounds, beta_min: float, alpha_q: float, index: int = 0) -> dict:
+    """||y(0)||, y = [z; sqrt(P); sqrt(Q)] (36), with P(0) (37) and a bound on Q(0) (38)."""
+    import casadi as ca
+
+    from auvsym.controller import gain_vector
+
+    ie = problem.initial_errors(index)
+    es = problem.error_system
+    traj = problem.trajectories[index]
+    jet0 = np.asarray(traj.jet_function(0.0, traj.nominal_vector))
+    g = gain_vector(problem.gains)
+    N_d0 = np.asarray(es.N_d_function(0.0, ie["e1"], ie["e2"], ie["r"], np.zeros(6), jet0,
+                                      g)[0]).ravel()
+    N_B0 = np.asarray(es.N_B_function(problem.W_hat0, problem.V_hat0, jet0,
+                                      np.zeros(6))[0]).ravel()
+    e2 = ie["e2"]
+    P0 = beta_min * np.sum(np.abs(e2)) - e2 @ (N_d0 + N_B0)
+    c = problem.controller
+    lmin1 = np.linalg.eigvalsh(c.Gamma1).min()
+    lmin2 = np.linalg.eigvalsh(c.Gamma2).min()
+    Wt = math.sqrt(c.W_B) + np.linalg.norm(problem.W_hat0)
+    Vt = math.sqrt(c.V_B) + np.linalg.norm(problem.V_hat0)
+    Q0 = alpha_q / 2 * (Wt**2 / lmin1 + Vt**2 / lmin2)
+    z0 = ie["z_norm"]
+    y0 = math.sqrt(z0**2 + max(P0, 0.0) + Q0)
+    del ca
+    return {"z0_norm": z0, "P0": float(P0), "Q0_bound": float(Q0), "y0_norm": y0,
+            "P0_negative": bool(P0 < 0),
+            "note": "Q(0) bounded with ||W~||_F <= sqrt(W_B) + ||W_hat(0)||_F, "
+                    "||V~||_F <= sqrt(V_B) + ||V_hat(0)||_F and the largest alpha"}
+
+
+def _cond(id_, text, lhs, rhs, figs, note="", rhs_estimate=None):
+    """A condition ``lhs > rhs`` whose rhs is made of ``figs`` (Figures).
+
+    ``certain``: a pass is certain when every figure is certified (bound or exact); a failure
+    is certain when the condition fails already with ``rhs_estimate`` (the rhs made of the
+    estimates, lower bounds of the true sups), since the true rhs can only be larger.
+    """
+    holds = bool(lhs > rhs)
+    if holds:
+        certain = {fg.method for fg in figs} <= {"bound", "exact"}
+    else:
+        certain = rhs_estimate is not None and not (lhs > rhs_estimate)
+    basis = ", ".join(sorted(f"{fg.name}: {fg.method}" for fg in figs)) or "gains only"
+    return Condition(id_, text, float(lhs), float(rhs), holds, certain, basis, note)
+
+
+def check(problem, bounds, decide_on: str = "euclidean") -> Verdict:
+    """Evaluate (35a)-(35d) for the problem's gains with ``bounds``; suggest gains."""
+    gains = problem.gains
+    f = bounds.figures
+    k1m, ksm = float(gains["k1"].min()), float(gains["ks"].min())
+    am, bm = float(gains["alpha"].min()), float(gains["beta"].min())
+    z1, z2, z3, z4, z5 = (f[k] for k in ("zeta1", "zeta2", "zeta3", "zeta4", "zeta5"))
+    jb = f["Jbar"]
+
+    def est(fig):
+        return fig.estimate if fig.estimate is not None else fig.value
+
+    notes = []
+    vec_alpha = not np.all(gains["alpha"] == gains["alpha"][0])
+    if vec_alpha:
+        notes.append("alpha is a vector: the proof's cancellation of the update-law terms "
+                     "through Q (38) uses a scalar alpha, so this verdict rests on alpha_min and "
+                     "is not covered by the proof as written (SPEC section 5)")
+    for name in ("k1", "ks", "beta"):
+        if not np.all(gains[name] == gains[name][0]):
+            notes.append(f"{name} is a vector: the conditions use its smallest element "
+                         f"({float(gains[name].min()):g}), sound for a diagonal gain")
+    # (35a)
+    rhs_a = z1.value + z2.value + (z3.value + z4.value) / am
+    c_a = _cond("35a", "beta_min > zeta1 + zeta2 + (zeta3 + zeta4) / alpha_min", bm, rhs_a,
+                [z1, z2, z3, z4],
+                rhs_estimate=est(z1) + est(z2) + (est(z3) + est(z4)) / am)
+    # (35b): a choice: beta2 just above zeta5
+    beta2 = z5.value * BETA2_MARGIN
+    c_b = Condition("35b", "beta2 > zeta5 (beta2 is ours to choose)", beta2, z5.value, True,
+                    True, f"zeta5: {z5.method}", f"beta2 chosen as zeta5 * {BETA2_MARGIN}")
+    # (35c) corrected, at the k_B that maximises lambda1
+    kB, lam1 = best_split(k1m, am, beta2, jb.value)
+    lenient = jb.value**2 / (4 * k1m)
+    if lam1 > 0:
+        rhs_c, note_c = beta2 + jb.value**2 / (4 * kB), f"at k_B = {kB:.6g}"
+    else:
+        rhs_c = beta2 + lenient
+        note_c = (f"fails for every k_B in (0, min k1 = {k1m:g}): even k_B -> min k1 needs "
+                  f"alpha > beta2 + Jbar^2 / (4 min k1) = {rhs_c:.6g}")
+    c_c = _cond("35c", "alpha_min > beta2 + Jbar^2 / (4 k_B)  (corrected sign)", am, rhs_c,
+                [z5, jb], note_c, rhs_estimate=est(z5) + est(jb) ** 2 / (4 * k1m))
+    if not c_c.holds and am <= 1.0 / (4 * k1m):
+        c_c = Condition(c_c.id, c_c.text, c_c.lhs, c_c.rhs, False, True,
+                        c_c.basis + "; certain without estimates: Jbar >= 1 (J1 orthogonal) and "
+                        "k_B < min k1", c_c.note)
+    kb_p = kB if lam1 > 0 else k1m / 2
+    c_cp = Condition("35c_printed", "alpha_min > beta2 - Jbar^2 / (4 k_B)  (as printed; "
+                     "reported, not decided on)", am, z5.value * BETA2_MARGIN -
+                     jb.value**2 / (4 * kb_p), bool(am > beta2 - jb.value**2 / (4 * kb_p)),
+                     False, f"zeta5: {z5.method}, Jbar: {jb.method}",
+                     f"at k_B = {kb_p:.6g}; the printed sign would allow lambda1 <= 0")
+    # (35d): region of attraction
+    alpha_q = float(gains["alpha"].max())
+    y0 = initial_y(problem, bounds, bm, alpha_q)
+    m_low, m_high = f["m_low"].value, f["m_high"].value
+    factor = math.sqrt(2 * max(m_high / 2, 1.0) / min(1.0, m_low))
+    s_req = y0["y0_norm"] * factor
+    R_op = problem.config.region.R_op
+    if lam1 <= 0:
+        ks_need, note_d = math.inf, "lambda1 <= 0: no k_s gives a region of attraction"
+    elif s_req > R_op * (1 + 1e-12):
+        ks_need = math.inf
+        note_d = (f"y(0) needs rho^-1(2 sqrt(lambda1 k_s)) > {s_req:.4g} = ||y(0)|| "
+                  f"sqrt(2 max(m_high/2, 1) / min(1, m_low)), beyond the operating region "
+                  f"R_op = {R_op:g} where rho is known: raise region.R_op to at least "
+                  f"{s_req:.4g} (every bound then grows) or start closer to the trajectory")
+    else:
+        rho_req = bounds.rho(s_req)
+        ks_need = rho_req**2 / (4 * lam1)
+        note_d = (f"rho({s_req:.4g}) = {rho_req:.4g} ({bounds.rho_method}); region of "
+                  f"attraction radius rho^-1(2 sqrt(lambda1 k_s)) must exceed {s_req:.4g}")
+    c_d = Condition("35d", "k_s_min > rho(s_req)^2 / (4 lambda1)  (y(0) inside the region)",
+                    ksm, ks_need, bool(ksm > ks_need),
+                    # a finite requirement from an estimated rho is only a lower bound of the
+                    # true requirement: passing it is not certain, failing it is
+                    certain=(bounds.rho_method == "bound") or not (ksm > ks_need),
+                    basis=f"rho: {bounds.rho_method}, y(0): P(0) exact, Q(0) bound",
+                    note=note_d)
+    # radius of the region of attraction for the configured k_s
+    roa = _rho_inverse(bounds, 2 * math.sqrt(max(lam1, 0.0) * ksm)) if lam1 > 0 else 0.0
+    per_axis = _per_axis(gains, f)
+    choices = {"k_B": kB, "k_A": k1m - kB, "beta2": beta2, "lambda1": lam1,
+               "region_of_attraction_radius": roa, "s_required": s_req,
+               "region_radius_factor": factor}
+    suggested = _suggest(problem, bounds, k1m, jb.value, beta2)
+    return Verdict([c_a, c_b, c_c, c_cp, c_d], per_axis, choices, suggested, y0, notes,
+                   decide_on)
+
+
+def _rho_inverse(bounds, c: float) -> float:
+    """rho^-1(c) = sup{s <= R_op : rho(s) <= c} on the grid (0 if rho(s_1) > c)."""
+    ok = bounds.rho_s[bounds.rho_curve <= c]
+    return float(ok.max()) if ok.size else 0.0
+
+
+def _per_axis(gains, f) -> list[dict]:
+    """beta_i > zeta1_i + zeta2_i + (zeta3_i + zeta4_i) / alpha_i (componentwise, Xian 2004)."""
+    out = []
+    comps = [f[k].components for k in ("zeta1", "zeta2", "zeta3", "zeta4")]
+    if any(c is None for c in comps):
+        return out
+    for i, ax in enumerate(("x", "y", "z", "phi", "theta", "psi")):
+        rhs = comps[0][i] + comps[1][i] + (comps[2][i] + comps[3][i]) / gains["alpha"][i]
+        out.append({"axis": ax, "beta": float(gains["beta"][i]), "rhs": _num(rhs),
+                    "holds": bool(gains["beta"][i] > rhs),
+                    "methods": [f[k].components_method for k in
+                                ("zeta1", "zeta2", "zeta3", "zeta4")]})
+    return out
+
+
+def _suggest(problem, bounds, k1m, jbar, beta2) -> dict:
+    """Gains that satisfy (35) with the same bounds, SUGGEST_MARGIN above the requirement."""
+    f = bounds.figures
+    kB = k1m / 2
+    lam_target = min(k1m - kB, 1.0)
+    alpha_inf = beta2 + jbar**2 / (4 * k1m)
+    alpha = SUGGEST_MARGIN * (beta2 + jbar**2 / (4 * kB) + lam_target)
+    beta = SUGGEST_MARGIN * (f["zeta1"].value + f["zeta2"].value +
+                             (f["zeta3"].value + f["zeta4"].value) / alpha)
+    return {"alpha": alpha, "beta": beta, "k_B": kB, "lambda1": lam_target,
+            "alpha_infimum": alpha_inf, "margin": SUGGEST_MARGIN,
+            "note": "alpha makes lambda1 = min(min k1 / 2, 1) at k_B = min k1 / 2; alpha_infimum "
+                    "is the limit k_B -> min k1 (lambda1 -> 0); k_s is computed by "
+                    "check_gains at the suggested alpha, beta"}

@@ -1,0 +1,164 @@
+"""Reports of check-gains: terminal table, JSON (stable keys, docs/check-gains.md), Markdown."""
+
+from __future__ import annotations
+
+import json
+import math
+
+__all__ = ["terminal", "markdown", "write_json"]
+
+_FIG_ORDER = ("zeta1", "zeta2", "zeta3", "zeta4", "zeta5", "Jbar", "delta", "m_low", "m_high")
+
+
+def _g(x) -> str:
+    if x is None:
+        return "-"
+    if isinstance(x, str):
+        return x
+    if not math.isfinite(x):
+        return "inf" if x > 0 else "-inf"
+    return f"{x:.4g}"
+
+
+def _fig_rows(d: dict):
+    b = d["bounds"]
+    for k in _FIG_ORDER:
+        f = b[k]
+        gap = f"x{_g(f['gap'])}" if f["gap"] not in (None,) else ""
+        yield (k, _g(f["value"]), f["method"], _g(f["estimate"]), _g(f["bound"]), gap,
+               f["dominant"] or f["note"])
+
+
+def _cond_rows(d: dict):
+    for c in d["conditions"]:
+        state = ("holds" if c["holds"] else "FAILS") + ("" if c["certain"] else " (not certain)")
+        yield (c["id"], _g(c["lhs"]), _g(c["rhs"]), _g(c["margin"]), state, c["text"])
+
+
+def _table(rows, header) -> str:
+    rows = [tuple(str(x) for x in r) for r in rows]
+    w = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h)
+         for i, h in enumerate(header)]
+    w[-1] = len(header[-1])  # the last column is free text
+    fmt = "  ".join(f"{{:<{n}}}" for n in w[:-1]) + "  {}"
+    out = [fmt.format(*header), fmt.format(*("-" * n for n in w))]
+    out += [fmt.format(*r) for r in rows]
+    return "\n".join(out)
+
+
+def _verdict_line(d: dict) -> str:
+    v = "HOLD" if d["verdict"] == "holds" else "FAIL"
+    how = "certain" if d["certain"] else "NOT certain: rests on estimates (lower bounds of sups)"
+    return f"verdict: Theorem 2's sufficient conditions {v} ({how}; decided on {d['decided_on']} " \
+           f"norms)"
+
+
+def terminal(d: dict) -> str:
+    """The report as plain text for a terminal."""
+    parts = [f"auvsym check-gains {d['config']}", ""]
+    parts.append("Bounds (value = certified bound where there is one, else the estimate; "
+                 "estimate <= true sup <= bound)")
+    parts.append(_table(_fig_rows(d), ("figure", "value", "method", "estimate", "bound", "gap",
+                                       "dominant term / note")))
+    rho = d["bounds"]["rho"]
+    parts.append("")
+    parts.append(f"rho(s) ({rho['method']}): " + ", ".join(
+        f"rho({_g(s)}) = {_g(v)}" for s, v in zip(rho["s"], rho["value"], strict=True)))
+    if d["bounds"]["trajectory"].get("rho_dominant"):
+        parts.append(f"  dominant: {d['bounds']['trajectory']['rho_dominant']}")
+    parts.append("")
+    parts.append("Conditions of Theorem 2 (lhs > rhs)")
+    parts.append(_table(_cond_rows(d), ("id", "lhs", "rhs", "margin", "state", "condition")))
+    for c in d["conditions"]:
+        if c["note"]:
+            parts.append(f"  {c['id']}: {c['note']}")
+    ch = d["choices"]
+    parts.append(f"  choices: k_B = {_g(ch['k_B'])}, beta2 = {_g(ch['beta2'])}, lambda1 = "
+                 f"{_g(ch['lambda1'])}, region-of-attraction radius = "
+                 f"{_g(ch['region_of_attraction_radius'])}")
+    y0 = d["y0"]
+    parts.append(f"  y(0): ||z(0)|| = {_g(y0['z0_norm'])}, P(0) = {_g(y0['P0'])}, Q(0) <= "
+                 f"{_g(y0['Q0_bound'])}, ||y(0)|| <= {_g(y0['y0_norm'])}")
+    if d["per_axis"]:
+        parts.append("")
+        parts.append("Per-axis (35a) (componentwise norms, Xian et al. 2004)")
+        parts.append(_table([(a["axis"], _g(a["beta"]), _g(a["rhs"]),
+                              "holds" if a["holds"] else "FAILS", "/".join(a["methods"]))
+                             for a in d["per_axis"]],
+                            ("axis", "beta_i", "rhs_i", "state", "methods")))
+    s = d["suggested"]
+    parts.append("")
+    parts.append(f"Suggested gains (same bounds, x{_g(s['margin'])} margin): alpha = "
+                 f"{_g(s['alpha'])}, beta = {_g(s['beta'])}, k_s = {_g(s.get('k_s'))}"
+                 f" (alpha infimum {_g(s['alpha_infimum'])} as k_B -> min k1)")
+    if s.get("k_s") is None and s.get("k_s_note"):
+        parts.append(f"  k_s: {s['k_s_note']}")
+    parts.append("")
+    parts.append("Assumptions this verdict rests on")
+    parts += [f"  - {a}" for a in d["assumptions"]]
+    parts += [f"  - {n}" for n in d["notes"]]
+    parts.append("")
+    parts.append(_verdict_line(d))
+    parts.append("These are sufficient conditions: failing them does not mean the loop is "
+                 "unstable (see docs/check-gains.md).")
+    return "\n".join(parts)
+
+
+def _md_table(header, rows) -> str:
+    out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    out += ["| " + " | ".join(str(x).replace("|", "\\|") for x in r) + " |" for r in rows]
+    return "\n".join(out)
+
+
+def markdown(d: dict) -> str:
+    """The report as Markdown."""
+    parts = [f"# check-gains report: `{d['config']}`", "", f"**{_verdict_line(d)}**", ""]
+    parts.append("## Bounds")
+    parts.append("")
+    parts.append("`value` is the certified bound where there is one, else the estimate "
+                 "(largest value found: a lower bound of the true sup).")
+    parts.append("")
+    parts.append(_md_table(("figure", "value", "method", "estimate", "bound", "gap",
+                            "dominant term / note"), list(_fig_rows(d))))
+    rho = d["bounds"]["rho"]
+    parts += ["", f"rho(s), {rho['method']}:", ""]
+    parts.append(_md_table(("s", "rho(s)"), [(_g(s), _g(v)) for s, v in
+                                            zip(rho["s"], rho["value"], strict=True)]))
+    parts += ["", "## Conditions", ""]
+    parts.append(_md_table(("id", "lhs", "rhs", "margin", "state", "condition", "note"),
+                           [(*r, c["note"]) for r, c in zip(_cond_rows(d), d["conditions"],
+                                                            strict=True)]))
+    ch = d["choices"]
+    parts += ["", f"k_B = {_g(ch['k_B'])}, beta2 = {_g(ch['beta2'])}, lambda1 = "
+              f"{_g(ch['lambda1'])}, region-of-attraction radius "
+              f"{_g(ch['region_of_attraction_radius'])}, required {_g(ch['s_required'])}."]
+    if d["per_axis"]:
+        parts += ["", "## Per-axis (35a)", ""]
+        parts.append(_md_table(("axis", "beta_i", "rhs_i", "state"),
+                               [(a["axis"], _g(a["beta"]), _g(a["rhs"]),
+                                 "holds" if a["holds"] else "FAILS") for a in d["per_axis"]]))
+    s = d["suggested"]
+    parts += ["", "## Suggested gains", "",
+              f"alpha = {_g(s['alpha'])}, beta = {_g(s['beta'])}, k_s = {_g(s.get('k_s'))} "
+              f"(margin x{_g(s['margin'])}; alpha infimum {_g(s['alpha_infimum'])})."]
+    if s.get("k_s") is None and s.get("k_s_note"):
+        parts.append(f"k_s: {s['k_s_note']}")
+    parts += ["", "## Assumptions", ""] + [f"- {a}" for a in d["assumptions"]]
+    parts += [f"- {n}" for n in d["notes"]]
+    parts += ["", "Settings: " + json.dumps(d["settings"]) + f"; {d['seconds']:.2f} s.", ""]
+    return "\n".join(parts)
+
+
+def write_json(d: dict, path) -> None:
+    with open(path, "w") as fh:
+        json.dump(d, fh, indent=2, allow_nan=False, default=_default)
+
+
+def _default(o):
+    import numpy as np
+
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")

@@ -1,0 +1,309 @@
+"""Estimates of sups by sampling and local maximisation (lower bounds of the true sup).
+
+A sup is taken of ``||F(x)||`` over a product of simple sets (:class:`Block`): intervals (time,
+trajectory parameters), Euclidean balls (the error vector z, the NN weights) and fixed values
+(gains). :func:`estimate_sup` samples the product with one mapped CasADi Function call per chunk
+(no Python loop over samples), then maximises locally from the best samples (multi-start SLSQP
+with CasADi gradients). The value found is attained, hence a *lower* bound of the sup; it is
+reported with method ``estimate`` and where it was found.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+from scipy.optimize import minimize
+
+__all__ = ["Block", "Domain", "SupEstimate", "estimate_sup", "sample_domain", "local_max",
+           "local_problem", "evaluate_samples"]
+
+
+@dataclass(frozen=True)
+class Block:
+    """One factor of the domain of a sup.
+
+    kind ``interval``: ``lo <= x <= hi`` elementwise; ``ball``: ``||x||_2 <= radius``;
+    ``fixed``: ``x = value``. ``size`` is the length of the (column) vector.
+    """
+
+    name: str
+    size: int
+    kind: str
+    lo: np.ndarray | None = None
+    hi: np.ndarray | None = None
+    radius: float | None = None
+    value: np.ndarray | None = None
+
+    @classmethod
+    def interval(cls, name, lo, hi):
+        lo = np.atleast_1d(np.asarray(lo, float))
+        hi = np.atleast_1d(np.asarray(hi, float))
+        return cls(name, lo.size, "interval", lo=lo, hi=hi)
+
+    @classmethod
+    def ball(cls, name, size, radius):
+        return cls(name, int(size), "ball", radius=float(radius))
+
+    @classmethod
+    def fixed(cls, name, value):
+        v = np.atleast_1d(np.asarray(value, float)).ravel(order="F")
+        return cls(name, v.size, "fixed", value=v)
+
+    def box(self) -> tuple[np.ndarray, np.ndarray]:
+        """An enclosing box (a ball becomes [-R, R]^n)."""
+        if self.kind == "interval":
+            return self.lo, self.hi
+        if self.kind == "ball":
+            return np.full(self.size, -self.radius), np.full(self.size, self.radius)
+        return self.value, self.value
+
+
+@dataclass(frozen=True)
+class Domain:
+    """A product of blocks, in the input order of the function whose sup is taken."""
+
+    blocks: tuple[Block, ...]
+
+    @property
+    def free(self) -> list[Block]:
+        return [b for b in self.blocks if b.kind != "fixed"]
+
+    def names(self) -> list[str]:
+        return [b.name for b in self.blocks]
+
+
+@dataclass
+class SupEstimate:
+    """Largest ``||F||`` found (a lower bound of the sup) and where."""
+
+    value: float
+    components: np.ndarray  # (m,) largest |F_i| found per component
+    where: dict
+    n_samples: int
+    seconds: float
+    local_runs: int = 0
+    extra: dict = field(default_factory=dict)
+
+
+def _sample_block(b: Block, n: int, rng: np.random.Generator) -> np.ndarray:
+    if b.kind == "fixed":
+        return np.repeat(b.value[:, None], n, axis=1)
+    if b.kind == "interval":
+        u = rng.random((b.size, n))
+        return b.lo[:, None] + (b.hi - b.lo)[:, None] * u
+    d = rng.normal(size=(b.size, n))
+    d /= np.maximum(np.linalg.norm(d, axis=0), 1e-300)
+    # half on the sphere (where sups of growing functions sit), half uniform in the ball
+    rad = np.where(np.arange(n) % 2 == 0, 1.0, rng.random(n) ** (1.0 / b.size))
+    return d * (b.radius * rad)
+
+
+def sample_domain(domain: Domain, n: int, rng: np.random.Generator) -> list[np.ndarray]:
+    """Samples of every block, each an array (size, n)."""
+    return [_sample_block(b, n, rng) for b in domain.blocks]
+
+
+def _evaluate(F: ca.Function, cols: list[np.ndarray], chunk: int) -> np.ndarray:
+    n = cols[0].shape[1]
+    out = []
+    fm = F.map(min(chunk, n))
+    for s in range(0, n, chunk):
+        part = [c[:, s : s + chunk] for c in cols]
+        k = part[0].shape[1]
+        f = fm if k == min(chunk, n) else F.map(k)
+        out.append(np.asarray(f(*part)).reshape(-1, k))
+    return np.concatenate(out, axis=1)
+
+
+def _local_problem(F: ca.Function, domain: Domain, weights: np.ndarray | None):
+    """obj(theta) = -sum w_i F_i^2 and its gradient over the free blocks, as one Function."""
+    syms, args = [], []
+    for b in domain.blocks:
+        if b.kind == "fixed":
+            args.append(ca.DM(b.value))
+        else:
+            s = ca.SX.sym(b.name, b.size)
+            syms.append(s)
+            args.append(s)
+    theta = ca.vertcat(*syms)
+    y = F(*args)
+    w = ca.DM.ones(y.shape[0]) if weights is None else ca.DM(weights)
+    obj = -ca.sum1(w * y**2)
+    return ca.Function("obj", [theta], [obj, ca.gradient(obj, theta)])
+
+
+def _split(theta: np.ndarray, domain: Domain) -> list[np.ndarray]:
+    out, k = [], 0
+    for b in domain.blocks:
+        if b.kind == "fixed":
+            out.append(b.value)
+        else:
+            out.append(theta[k : k + b.size])
+            k += b.size
+    return out
+
+
+def _maximise_locally(objf, domain: Domain, start: list[np.ndarray], maxiter: int):
+    free = domain.free
+    x0 = np.concatenate([s for s, b in zip(start, domain.blocks, strict=True)
+                         if b.kind != "fixed"])
+    bounds, cons, k = [], [], 0
+    for b in free:
+        if b.kind == "interval":
+            bounds += list(zip(b.lo, b.hi, strict=True))
+        else:
+            bounds += [(-b.radius, b.radius)] * b.size
+            sl = slice(k, k + b.size)
+            r2 = b.radius**2
+            cons.append({"type": "ineq",
+                         "fun": lambda x, sl=sl, r2=r2: (r2 - x[sl] @ x[sl]) / max(r2, 1e-300),
+                         "jac": lambda x, sl=sl, r2=r2:
+                         _ball_jac(x, sl, x.size) / max(r2, 1e-300)})
+        k += b.size
+
+    def fun(x):
+        o, g = objf(x)
+        return float(o), np.asarray(g).ravel()
+
+    res = minimize(fun, x0, jac=True, method="SLSQP", bounds=bounds, constraints=cons,
+                   options={"maxiter": maxiter, "ftol": 1e-12})
+    x = np.clip(res.x, [b[0] for b in bounds], [b[1] for b in bounds])
+    # pull back into the balls exactly (SLSQP may end a hair outside)
+    k = 0
+    for b in free:
+        if b.kind == "ball":
+            nrm = np.linalg.norm(x[k : k + b.size])
+            if nrm > b.radius:
+                x[k : k + b.size] *= b.radius / nrm
+        k += b.size
+    return x
+
+
+def _project(x, domain: Domain):
+    k = 0
+    x = x.copy()
+    for b in domain.free:
+        sl = slice(k, k + b.size)
+        if b.kind == "interval":
+            x[sl] = np.clip(x[sl], b.lo, b.hi)
+        else:
+            nrm = np.linalg.norm(x[sl])
+            if nrm > b.radius:
+                x[sl] *= b.radius / nrm
+        k += b.size
+    return x
+
+
+def _ascend(objf, domain: Domain, start: list[np.ndarray], maxiter: int):
+    """Projected gradient ascent with an adaptive step (for high-dimensional domains, where
+    SLSQP's dense quadratic subproblems cost more than they gain)."""
+    x = np.concatenate([s for s, b in zip(start, domain.blocks, strict=True)
+                        if b.kind != "fixed"])
+    o, g = objf(x)
+    f, g = -float(o), -np.asarray(g).ravel()
+    scale = max(max((b.radius if b.kind == "ball" else float(np.max(b.hi - b.lo, initial=0)))
+                    for b in domain.free), 1e-12)
+    step = 0.05 * scale / max(np.linalg.norm(g), 1e-300)
+    for _ in range(4 * maxiter):
+        xn = _project(x + step * g, domain)
+        on, gn = objf(xn)
+        fn = -float(on)
+        if np.isfinite(fn) and fn > f:
+            rel = (fn - f) / max(abs(fn), 1e-300)
+            x, f, g = xn, fn, -np.asarray(gn).ravel()
+            step *= 1.5
+            if rel < 1e-13:
+                break
+        else:
+            step *= 0.3
+            if step * np.linalg.norm(g) < 1e-14 * scale:
+                break
+    return x
+
+
+def local_max(objf, domain: Domain, start: list[np.ndarray], maxiter: int = 60,
+              n_free: int | None = None) -> np.ndarray:
+    """Local maximisation from ``start``: projected gradient ascent, polished by SLSQP when
+    the domain has few free dimensions (SLSQP's dense subproblems are costly beyond that)."""
+    n_free = sum(b.size for b in domain.free) if n_free is None else n_free
+    x = _ascend(objf, domain, start, maxiter)
+    if n_free <= 4:
+        x = _maximise_locally(objf, domain, _split(x, domain), maxiter)
+    return x
+
+
+def local_problem(F: ca.Function, domain: Domain, weights=None) -> ca.Function:
+    """The objective -sum w_i F_i^2 and its gradient over the free blocks (see local_max)."""
+    return _local_problem(F, domain, weights)
+
+
+def evaluate_samples(F: ca.Function, cols: list[np.ndarray], chunk: int = 8192) -> np.ndarray:
+    """F at every sample (one mapped call per chunk): array (m, n)."""
+    return _evaluate(F, cols, chunk)
+
+
+def _ball_jac(x, sl, n):
+    g = np.zeros(n)
+    g[sl] = -2 * x[sl]
+    return g
+
+
+def estimate_sup(F: ca.Function, domain: Domain, *, samples: int, seed: int = 0,
+                 multistart: int = 4, chunk: int = 8192, maxiter: int = 60,
+                 weights=None) -> SupEstimate:
+    """Largest ``||F(x)||_2`` over the domain found by sampling + multi-start local search.
+
+    Parameters
+    ----------
+    F : casadi.Function
+        Inputs in the order of ``domain.blocks`` (each a column vector of the block's size),
+        one vector output (m, 1).
+    samples : int
+        Random samples (the first block kinds: see :func:`sample_domain`).
+    multistart : int
+        Local maximisations started from the best samples.
+
+    Returns
+    -------
+    SupEstimate
+        ``value`` is attained at ``where``: a lower bound of the true sup.
+    """
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(seed)
+    cols = sample_domain(domain, samples, rng)
+    Y = _evaluate(F, cols, chunk)
+    with np.errstate(invalid="ignore"):
+        nrm = np.sqrt(np.sum(Y**2, axis=0))
+    nrm = np.where(np.isfinite(nrm), nrm, -np.inf)
+    comp = np.nanmax(np.where(np.isfinite(Y), np.abs(Y), 0.0), axis=1)
+    order = np.argsort(nrm)[::-1]
+    best_i = int(order[0])
+    best_val = float(nrm[best_i])
+    best_x = [c[:, best_i] for c in cols]
+    runs = 0
+    if multistart > 0 and domain.free:
+        objf = _local_problem(F, domain, weights)
+        n_free = sum(b.size for b in domain.free)
+        for i in order[:multistart]:
+            start = [c[:, int(i)] for c in cols]
+            try:
+                x = local_max(objf, domain, start, maxiter, n_free)
+            except (ValueError, RuntimeError):
+                continue
+            runs += 1
+            pt = _split(x, domain)
+            y = np.asarray(F(*pt)).ravel()
+            if not np.all(np.isfinite(y)):
+                continue
+            comp = np.maximum(comp, np.abs(y))
+            v = float(np.linalg.norm(y))
+            if v > best_val:
+                best_val, best_x = v, pt
+    where = {b.name: np.asarray(x, float).tolist() for b, x in zip(domain.blocks, best_x,
+                                                                      strict=True)
+             if b.kind != "fixed"}
+    return SupEstimate(value=best_val, components=comp, where=where, n_samples=samples,
+                       seconds=time.perf_counter() - t0, local_runs=runs)
