@@ -58,6 +58,9 @@ def _run(args) -> int:
     from auvsym.verify import check_gains
     from auvsym.verify import report as rep
 
+    from auvsym.verify.sampling import set_compile
+
+    set_compile(not args.no_compile)
     problem = build_problem(args.config)
     progress = _Progress()
     try:
@@ -103,4 +106,6 @@ def register(sub) -> None:
                    "`componentwise` (default: both, verdict Euclidean)")
     p.add_argument("--no-certify", action="store_true",
                    help="skip interval arithmetic (estimates only; faster)")
+    p.add_argument("--no-compile", action="store_true",
+                   help="evaluate samples on CasADi's virtual machine instead of compiled C")
     p.set_defaults(func=_run)

@@ -34,7 +34,7 @@ class BoundSettings:
     """Sampling effort and what to certify."""
 
     def __init__(self, samples: int = 20000, seed: int = 0, multistart: int = 8,
-                 rho_points: int = 6, certify: bool = True, interval_boxes: int = 4000,
+                 rho_points: int = 6, certify: bool = True, interval_boxes: int = 1024,
                  progress=None):
         self.samples = int(samples)
         self.seed = int(seed)
@@ -135,8 +135,7 @@ def _component_bound(iv, G, lo, hi, split, settings):
             x = G.sx_in(0)
             Gi = ca.Function("Gi", [x], [G(x)[i]])
             comps.append(float(iv.maximize_norm(Gi, lo, hi, split=split,
-                                                max_boxes=max(200, settings.interval_boxes // 8),
-                                                tol_rel=1e-2).upper))
+                                                max_boxes=64, tol_rel=1e-2).upper))
         return np.asarray(comps)
     except (NotImplementedError, ValueError):
         return None

@@ -106,15 +106,45 @@ def sample_domain(domain: Domain, n: int, rng: np.random.Generator) -> list[np.n
     return [_sample_block(b, n, rng) for b in domain.blocks]
 
 
+#: Compiled mapped evaluators, by (function, chunk), for this process.
+_FAST: dict = {}
+#: Set by :func:`set_compile`; compiled evaluation is the default.
+_COMPILE = {"enabled": True}
+
+
+def set_compile(enabled: bool) -> None:
+    """Switch compiled (C, cached on disk) evaluation of sampled functions on or off."""
+    _COMPILE["enabled"] = bool(enabled)
+
+
+def _mapped(F: ca.Function, chunk: int) -> ca.Function:
+    """``F.map(chunk)``, compiled through :mod:`auvsym.codegen` (generate -> build -> load,
+    cached by source hash) when enabled; the virtual machine otherwise."""
+    key = (F.serialize() if _COMPILE["enabled"] else F.name(), chunk, _COMPILE["enabled"])
+    hit = _FAST.get(key)
+    if hit is not None:
+        return hit
+    fm = F.map(chunk)
+    if _COMPILE["enabled"]:
+        from auvsym.codegen import compile_functions
+
+        fm = compile_functions([fm], f"verify_{fm.name()}").functions[fm.name()]
+    _FAST[key] = fm
+    return fm
+
+
 def _evaluate(F: ca.Function, cols: list[np.ndarray], chunk: int) -> np.ndarray:
     n = cols[0].shape[1]
+    chunk = min(chunk, n)
+    fm = _mapped(F, chunk)
     out = []
-    fm = F.map(min(chunk, n))
     for s in range(0, n, chunk):
         part = [c[:, s : s + chunk] for c in cols]
         k = part[0].shape[1]
-        f = fm if k == min(chunk, n) else F.map(k)
-        out.append(np.asarray(f(*part)).reshape(-1, k))
+        if k < chunk:  # pad the last chunk so that one compiled size serves every call
+            part = [np.concatenate([p, np.repeat(p[:, -1:], chunk - k, axis=1)], axis=1)
+                    for p in part]
+        out.append(np.asarray(fm(*part)).reshape(-1, chunk)[:, :k])
     return np.concatenate(out, axis=1)
 
 
@@ -236,8 +266,22 @@ def local_max(objf, domain: Domain, start: list[np.ndarray], maxiter: int = 60,
 
 
 def local_problem(F: ca.Function, domain: Domain, weights=None) -> ca.Function:
-    """The objective -sum w_i F_i^2 and its gradient over the free blocks (see local_max)."""
-    return _local_problem(F, domain, weights)
+    """The objective -sum w_i F_i^2 and its gradient over the free blocks (see local_max),
+    compiled like the sampled evaluations when compilation is enabled."""
+    return _compiled(_local_problem(F, domain, weights))
+
+
+def _compiled(f: ca.Function) -> ca.Function:
+    if not _COMPILE["enabled"]:
+        return f
+    key = ("local", f.serialize())
+    hit = _FAST.get(key)
+    if hit is None:
+        from auvsym.codegen import compile_functions
+
+        hit = compile_functions([f], f"verify_{f.name()}").functions[f.name()]
+        _FAST[key] = hit
+    return hit
 
 
 def evaluate_samples(F: ca.Function, cols: list[np.ndarray], chunk: int = 8192) -> np.ndarray:
@@ -285,7 +329,7 @@ def estimate_sup(F: ca.Function, domain: Domain, *, samples: int, seed: int = 0,
     best_x = [c[:, best_i] for c in cols]
     runs = 0
     if multistart > 0 and domain.free:
-        objf = _local_problem(F, domain, weights)
+        objf = local_problem(F, domain, weights)
         n_free = sum(b.size for b in domain.free)
         for i in order[:multistart]:
             start = [c[:, int(i)] for c in cols]

@@ -1,0 +1,827 @@
+"""Certified enclosures of CasADi SX functions by interval arithmetic, and branch and bound.
+
+CasADi has no interval arithmetic, so :class:`IntervalFunction` walks the SX instruction list of
+a ``casadi.Function`` once into a compact program and evaluates it on K boxes at once with numpy.
+:func:`maximize_norm` uses it for certified upper bounds of :math:`\\sup_{x \\in B} \\|f(x)\\|_2`
+(SPEC section 6, the "bound" figures).
+
+Soundness conventions
+---------------------
+* An interval is a pair ``(lo, hi)`` of float arrays; every enclosure contains the exact
+  real-valued range of the operation over the argument intervals.
+* Outward rounding: for IEEE correctly rounded operations (``+ - * /``, ``sqrt``) the computed
+  ``lo`` is moved one ulp down and ``hi`` one ulp up with ``np.nextafter``. For library functions
+  (``exp``, ``sin``, ``pow``, ...), whose results are not correctly rounded, the endpoints are
+  widened by ``16 ulp`` relative plus ``1e-300`` absolute, then one more ``nextafter``; this
+  assumes numpy's routines are accurate to 16 ulp (glibc and numpy's SIMD routines document at
+  most 4). Known ranges (``sin`` in [-1, 1], ``exp >= 0``, ...) are clipped after widening.
+* Domains: where an argument interval lies partly outside the real domain of ``sqrt``, ``log``,
+  ``asin``, ... it is clipped to the domain, so the enclosure covers the points where the
+  function is real-valued; an interval entirely outside gives ``[nan, nan]`` (no real value).
+  Either way the result is flagged "may be NaN", and the ops through which CasADi turns NaN
+  back into numbers (fmin, fmax, comparisons, logic, if_else_zero, copysign, pow) widen their
+  result accordingly, so enclosures stay sound for CasADi's own evaluation of such graphs.
+* Division by (or a negative power of) an interval containing 0, including at an endpoint,
+  gives ``[-inf, inf]``; endpoint products use the convention ``0 * inf = 0``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+
+import casadi as ca
+import numpy as np
+from scipy import special as _special
+
+from auvsym.errors import ModelError
+
+__all__ = [
+    "BBResult",
+    "Enclosure",
+    "IntervalFunction",
+    "enclose",
+    "maximize_norm",
+    "norm_upper",
+]
+
+_INF = np.inf
+_LIB_REL = 16.0 * np.finfo(float).eps
+_LIB_ABS = 1e-300
+_PI = np.pi
+_TWO_PI = 2.0 * np.pi
+_OPNAMES = {getattr(ca, n): n for n in dir(ca) if n.startswith("OP_")}
+
+
+# ---------------------------------------------------------------- rounding helpers
+def _dn(x):
+    return np.nextafter(x, -_INF)
+
+
+def _up(x):
+    return np.nextafter(x, _INF)
+
+
+def _lib_widen(x, direction):
+    """Move a library-function result by 16 ulp relative + 1e-300 absolute, then 1 ulp more."""
+    y = np.where(np.isinf(x), x, x + direction * (np.abs(x) * _LIB_REL + _LIB_ABS))
+    return np.nextafter(y, direction * _INF)
+
+
+def _lib_dn(x):
+    return _lib_widen(x, -1.0)
+
+
+def _lib_up(x):
+    return _lib_widen(x, 1.0)
+
+
+def _excl0(lo, hi):
+    """True where the interval does not contain 0."""
+    return (lo > 0) | (hi < 0)
+
+
+def _hull4(c, lo_fn=np.minimum, hi_fn=np.maximum):
+    """Hull of four corner values."""
+    return lo_fn(lo_fn(c[0], c[1]), lo_fn(c[2], c[3])), hi_fn(hi_fn(c[0], c[1]), hi_fn(c[2], c[3]))
+
+
+def _is0(lo, hi):
+    return (lo == 0) & (hi == 0)
+
+
+def _bool(true, false):
+    """Boolean interval: [1,1] where certainly true, [0,0] where certainly false, else [0,1]."""
+    return np.where(true, 1.0, 0.0), np.where(false, 0.0, 1.0)
+
+
+def _hits(lo, hi, phase, period):
+    """Whether [lo, hi] may contain a point phase + k * period (conservative: may say True)."""
+    na = (lo - phase) / period
+    nb = (hi - phase) / period
+    slack = 1e-12 * (1.0 + np.maximum(np.abs(na), np.abs(nb)))
+    return np.floor(nb + slack) >= np.ceil(na - slack)
+
+
+# ---------------------------------------------------------------- arithmetic
+# Op rules run inside `np.errstate(all="ignore")` (set by `evaluate`): inf and NaN are intended.
+def _add(al, ah, bl, bh, sign=1.0):
+    """a + b, or a - b with sign = -1 (then b's bounds swap)."""
+    if sign < 0:
+        bl, bh = -bh, -bl
+    return _dn(al + bl), _up(ah + bh)
+
+
+def _mul(al, ah, bl, bh):
+    p = [np.where((x == 0) | (y == 0), 0.0, x * y) for x in (al, ah) for y in (bl, bh)]
+    lo, hi = _hull4(p)
+    return _dn(lo), _up(hi)
+
+
+def _div(al, ah, bl, bh):
+    q = [x / y for x in (al, ah) for y in (bl, bh)]
+    # inf/inf corners are NaN: the other corners bound that limit, so they are skipped (fmin)
+    lo, hi = _hull4(q, np.fmin, np.fmax)
+    pole = ~_excl0(bl, bh)
+    return np.where(pole, -_INF, _dn(lo)), np.where(pole, _INF, _up(hi))
+
+
+def _inv(al, ah):
+    lo, hi = _dn(1.0 / ah), _up(1.0 / al)
+    pole = ~_excl0(al, ah)
+    return np.where(pole, -_INF, lo), np.where(pole, _INF, hi)
+
+
+def _twice(al, ah):
+    return 2.0 * al, 2.0 * ah
+
+
+def _abs(al, ah):
+    m = np.maximum(np.abs(al), np.abs(ah))
+    return np.where(_excl0(al, ah), np.minimum(np.abs(al), np.abs(ah)), 0.0), m
+
+
+def _sq(al, ah):
+    lo, hi = _abs(al, ah)
+    return np.maximum(_dn(lo * lo), 0.0), _up(hi * hi)
+
+
+def _sqrt(al, ah):
+    lo, hi = _dn(np.sqrt(np.maximum(al, 0.0))), _up(np.sqrt(ah))
+    return np.where(ah < 0, np.nan, np.maximum(lo, 0.0)), hi
+
+
+def _monotone(fn, al, ah, dom=(-_INF, _INF), rng=(-_INF, _INF), increasing=True):
+    """Enclosure of a monotone library function, argument clipped to its domain ``dom``."""
+    out = (ah < dom[0]) | (al > dom[1])
+    xl, xh = np.clip(al, *dom), np.clip(ah, *dom)
+    if not increasing:
+        xl, xh = xh, xl
+    lo = np.clip(_lib_dn(fn(xl)), *rng)
+    hi = np.clip(_lib_up(fn(xh)), *rng)
+    return np.where(out, np.nan, lo), np.where(out, np.nan, hi)
+
+
+def _unary_monotone(fn, **kw):
+    return lambda al, ah: _monotone(fn, al, ah, **kw)
+
+
+def _cosh(al, ah):
+    lo, hi = _abs(al, ah)
+    return _monotone(np.cosh, lo, hi, rng=(1.0, _INF))
+
+
+def _sin_cos(fn, peak, al, ah):
+    """Range of sin / cos: endpoints, plus +-1 where a maximum (peak) or minimum is inside."""
+    ya, yb = fn(al), fn(ah)
+    lo, hi = _lib_dn(np.minimum(ya, yb)), _lib_up(np.maximum(ya, yb))
+    full = ~(ah - al < _TWO_PI) | (np.maximum(np.abs(al), np.abs(ah)) > 1e12)
+    lo = np.where(full | _hits(al, ah, peak + _PI, _TWO_PI), -1.0, np.maximum(lo, -1.0))
+    hi = np.where(full | _hits(al, ah, peak, _TWO_PI), 1.0, np.minimum(hi, 1.0))
+    return lo, hi
+
+
+def _tan(al, ah):
+    lo, hi = _lib_dn(np.tan(al)), _lib_up(np.tan(ah))
+    pole = ~(ah - al < _PI) | _hits(al, ah, 0.5 * _PI, _PI) | (np.abs(al) > 1e12)
+    return np.where(pole, -_INF, lo), np.where(pole, _INF, hi)
+
+
+def _eq(al, ah, bl, bh, negate=False):
+    """a == b (or a != b): certain only for equal points or disjoint intervals."""
+    same, apart = (al == ah) & (bl == bh) & (al == bl), (ah < bl) | (bh < al)
+    return _bool(apart, same) if negate else _bool(same, apart)
+
+
+def _if_else_zero(cl, ch, xl, xh):
+    """c ? x : 0 -- x where c excludes 0, 0 where c == 0, else hull(x, 0)."""
+    t, z = _excl0(cl, ch), _is0(cl, ch)
+    # fmin/fmax: an x that is NaN everywhere still leaves the value 0
+    lo = np.where(t, xl, np.where(z, 0.0, np.fmin(xl, 0.0)))
+    hi = np.where(t, xh, np.where(z, 0.0, np.fmax(xh, 0.0)))
+    return lo, hi
+
+
+def _copysign(xl, xh, yl, yh):
+    ml, mh = _abs(xl, xh)
+    # y == 0 may be -0.0, so only a strictly signed y fixes the sign
+    lo = np.where(yl > 0, ml, -mh)
+    hi = np.where(yh < 0, -ml, mh)
+    return lo, hi
+
+
+def _hypot(xl, xh, yl, yh):
+    axl, axh = _abs(xl, xh)
+    ayl, ayh = _abs(yl, yh)
+    return np.maximum(_lib_dn(np.hypot(axl, ayl)), 0.0), _lib_up(np.hypot(axh, ayh))
+
+
+def _atan2(yl, yh, xl, xh):
+    """atan2(y, x): corners, or [-pi, pi] where the box meets the cut x <= 0, y = 0."""
+    lo, hi = _hull4([np.arctan2(y, x) for y in (yl, yh) for x in (xl, xh)])
+    cut = (xl <= 0) & (yl <= 0) & (yh >= 0)
+    pi_up = _up(_PI)
+    lo = np.where(cut, -pi_up, np.maximum(_lib_dn(lo), -pi_up))
+    return lo, np.where(cut, pi_up, np.minimum(_lib_up(hi), pi_up))
+
+
+def _int_pow(xl, xh, n):
+    """x**n for integer n (per box), n may differ between boxes."""
+    even = np.mod(n, 2) == 0
+    an = np.abs(n)
+    al, ah = _abs(xl, xh)
+    # odd: x**n = sign(x) |x|**n is increasing; even: even function of |x|
+    ol, oh = np.sign(xl) * np.power(np.abs(xl), an), np.sign(xh) * np.power(np.abs(xh), an)
+    el, eh = np.power(al, an), np.power(ah, an)
+    lo, hi = np.where(even, el, ol), np.where(even, eh, oh)
+    lo, hi = _lib_dn(lo), _lib_up(hi)
+    lo = np.where(even, np.maximum(lo, 0.0), lo)
+    neg = n < 0
+    if np.any(neg):
+        il, ih = _inv(lo, hi)
+        lo, hi = np.where(neg, il, lo), np.where(neg, ih, hi)
+        lo = np.where(neg & even, np.maximum(lo, 0.0), lo)
+    return np.where(n == 0, 1.0, lo), np.where(n == 0, 1.0, hi)
+
+
+def _pow(xl, xh, yl, yh):
+    """pow(x, y): integer rule for a point integer exponent, else x clipped to x >= 0."""
+    point_int = (yl == yh) & (np.floor(yl) == yl) & np.isfinite(yl)
+    n = np.where(point_int, yl, 0.0)
+    il, ih = _int_pow(xl, xh, n)
+    # x >= 0: x**y is monotone in x and in y separately, so its extremes are at corners
+    bl, bh = np.maximum(xl, 0.0), np.maximum(xh, 0.0)
+    gl, gh = _hull4([np.power(x, y) for x in (bl, bh) for y in (yl, yh)])
+    gl, gh = np.maximum(_lib_dn(gl), 0.0), _lib_up(gh)
+    # C's pow(-inf, y) is 0 or +inf for non-integer y (the base is an overflow or a pole)
+    minf = xl == -_INF
+    gl, gh = np.where(minf, np.fmin(gl, 0.0), gl), np.where(minf, _INF, gh)
+    # a negative base is real only at integer y: a y-interval holding an integer -> unbounded
+    int_in = (np.floor(yh) >= np.ceil(yl)) & (xl < 0)
+    gl = np.where(int_in, -_INF, np.where((xh < 0) & ~minf, np.nan, gl))
+    gh = np.where(int_in, _INF, np.where((xh < 0) & ~minf, np.nan, gh))
+    return np.where(point_int, il, gl), np.where(point_int, ih, gh)
+
+
+_UNARY = {
+    ca.OP_NEG: lambda al, ah: (-ah, -al),
+    ca.OP_TWICE: _twice,
+    ca.OP_SQ: _sq,
+    ca.OP_INV: _inv,
+    ca.OP_SQRT: _sqrt,
+    ca.OP_FABS: _abs,
+    ca.OP_SIGN: lambda al, ah: (np.sign(al), np.sign(ah)),
+    ca.OP_FLOOR: lambda al, ah: (np.floor(al), np.floor(ah)),
+    ca.OP_CEIL: lambda al, ah: (np.ceil(al), np.ceil(ah)),
+    ca.OP_NOT: lambda al, ah: _bool(_is0(al, ah), _excl0(al, ah)),
+    ca.OP_SIN: lambda al, ah: _sin_cos(np.sin, 0.5 * _PI, al, ah),
+    ca.OP_COS: lambda al, ah: _sin_cos(np.cos, 0.0, al, ah),
+    ca.OP_TAN: _tan,
+    ca.OP_COSH: _cosh,
+    ca.OP_EXP: _unary_monotone(np.exp, rng=(0.0, _INF)),
+    ca.OP_EXPM1: _unary_monotone(np.expm1, rng=(-1.0, _INF)),
+    ca.OP_LOG: _unary_monotone(np.log, dom=(0.0, _INF)),
+    ca.OP_LOG1P: _unary_monotone(np.log1p, dom=(-1.0, _INF)),
+    ca.OP_TANH: _unary_monotone(np.tanh, rng=(-1.0, 1.0)),
+    ca.OP_SINH: _unary_monotone(np.sinh),
+    ca.OP_ATAN: _unary_monotone(np.arctan, rng=(-_up(_PI / 2), _up(_PI / 2))),
+    ca.OP_ASIN: _unary_monotone(np.arcsin, dom=(-1.0, 1.0), rng=(-_up(_PI / 2), _up(_PI / 2))),
+    ca.OP_ACOS: _unary_monotone(np.arccos, dom=(-1.0, 1.0), rng=(0.0, _up(_PI)), increasing=False),
+    ca.OP_ASINH: _unary_monotone(np.arcsinh),
+    ca.OP_ACOSH: _unary_monotone(np.arccosh, dom=(1.0, _INF), rng=(0.0, _INF)),
+    ca.OP_ATANH: _unary_monotone(np.arctanh, dom=(-1.0, 1.0)),
+    ca.OP_ERF: _unary_monotone(_special.erf, rng=(-1.0, 1.0)),
+}
+_BINARY = {
+    ca.OP_ADD: _add,
+    ca.OP_SUB: lambda al, ah, bl, bh: _add(al, ah, bl, bh, -1.0),
+    ca.OP_MUL: _mul,
+    ca.OP_DIV: _div,
+    ca.OP_POW: _pow,
+    ca.OP_CONSTPOW: _pow,
+    ca.OP_FMIN: lambda al, ah, bl, bh: (np.minimum(al, bl), np.minimum(ah, bh)),
+    ca.OP_FMAX: lambda al, ah, bl, bh: (np.maximum(al, bl), np.maximum(ah, bh)),
+    ca.OP_LT: lambda al, ah, bl, bh: _bool(ah < bl, al >= bh),
+    ca.OP_LE: lambda al, ah, bl, bh: _bool(ah <= bl, al > bh),
+    ca.OP_EQ: _eq,
+    ca.OP_NE: lambda al, ah, bl, bh: _eq(al, ah, bl, bh, True),
+    ca.OP_AND: lambda al, ah, bl, bh: _bool(
+        _excl0(al, ah) & _excl0(bl, bh), _is0(al, ah) | _is0(bl, bh)
+    ),
+    ca.OP_OR: lambda al, ah, bl, bh: _bool(
+        _excl0(al, ah) | _excl0(bl, bh), _is0(al, ah) & _is0(bl, bh)
+    ),
+    ca.OP_IF_ELSE_ZERO: _if_else_zero,
+    ca.OP_COPYSIGN: _copysign,
+    ca.OP_HYPOT: _hypot,
+    ca.OP_ATAN2: _atan2,
+}
+
+
+# ---------------------------------------------------------------- NaN possibility
+# CasADi evaluates an undefined value as NaN, and fmin/fmax, comparisons, logic, if_else_zero,
+# copysign and pow(., 0) / pow(1, .) turn NaN into numbers. Each register therefore carries a
+# flag "may be NaN somewhere in the box" (set by a domain violation, 0/0, or an unbounded
+# argument, where inf - inf and the like arise), and those ops widen their result by what a NaN
+# argument can produce.
+def _unbounded(lo, hi):
+    return ~np.isfinite(lo - hi)
+
+
+def _has(lo, hi, v):
+    return (lo <= v) & (v <= hi)
+
+
+def _flag1(dom=None):
+    def post(lo, hi, al, ah, fa):
+        f = fa | _unbounded(al, ah)
+        return lo, hi, (f | dom(al, ah)) if dom else f
+
+    return post
+
+
+def _flag2(dom=None):
+    def post(lo, hi, al, ah, fa, bl, bh, fb):
+        f = fa | fb | _unbounded(al, ah) | _unbounded(bl, bh)
+        return lo, hi, (f | dom(al, ah, bl, bh)) if dom else f
+
+    return post
+
+
+def _pow_dom(xl, xh, yl, yh):
+    return (xl < 0) & ~((yl == yh) & (np.floor(yl) == yl))
+
+
+def _post_pow(lo, hi, al, ah, fa, bl, bh, fb):
+    lo, hi, f = _flag2(_pow_dom)(lo, hi, al, ah, fa, bl, bh, fb)
+    one = (fa & _has(bl, bh, 0.0)) | (fb & _has(al, ah, 1.0))
+    return np.where(one, np.fmin(lo, 1.0), lo), np.where(one, np.fmax(hi, 1.0), hi), f
+
+
+def _post_fminmax(lo, hi, al, ah, fa, bl, bh, fb):
+    # fmin(nan, b) = b: a possibly-NaN argument adds the other one to the hull
+    lo = np.where(fa, np.fmin(lo, bl), lo)
+    hi = np.where(fa, np.fmax(hi, bh), hi)
+    lo = np.where(fb, np.fmin(lo, al), lo)
+    hi = np.where(fb, np.fmax(hi, ah), hi)
+    return lo, hi, fa & fb
+
+
+def _post_bool(value):
+    """Comparisons and logic: a NaN argument may give ``value`` (0 for <, <=, ==; 1 for !=)."""
+
+    def post(lo, hi, al, ah, fa, bl, bh, fb):
+        f = fa | fb
+        lo, hi = np.where(f, np.fmin(lo, value), lo), np.where(f, np.fmax(hi, value), hi)
+        return lo, hi, np.zeros_like(f)
+
+    return post
+
+
+def _post_logic(lo, hi, al, ah, fa, bl, bh, fb):
+    f = fa | fb
+    return np.where(f, 0.0, lo), np.where(f, 1.0, hi), np.zeros_like(f)
+
+
+def _post_not(lo, hi, al, ah, fa):
+    return np.where(fa, 0.0, lo), hi, np.zeros_like(fa)
+
+
+def _post_if_else_zero(lo, hi, cl, ch, fc, xl, xh, fx):
+    # a NaN condition counts as true
+    return np.where(fc, np.fmin(lo, xl), lo), np.where(fc, np.fmax(hi, xh), hi), fx
+
+
+def _post_copysign(lo, hi, xl, xh, fx, yl, yh, fy):
+    m = _abs(xl, xh)[1]
+    return np.where(fy, np.fmin(lo, -m), lo), np.where(fy, np.fmax(hi, m), hi), fx
+
+
+_DOMAIN = {
+    ca.OP_SQRT: lambda al, ah: al < 0,
+    ca.OP_LOG: lambda al, ah: al < 0,
+    ca.OP_LOG1P: lambda al, ah: al < -1,
+    ca.OP_ASIN: lambda al, ah: (al < -1) | (ah > 1),
+    ca.OP_ACOS: lambda al, ah: (al < -1) | (ah > 1),
+    ca.OP_ATANH: lambda al, ah: (al < -1) | (ah > 1),
+    ca.OP_ACOSH: lambda al, ah: al < 1,
+}
+_POST = {
+    ca.OP_DIV: _flag2(lambda al, ah, bl, bh: _has(al, ah, 0.0) & _has(bl, bh, 0.0)),
+    ca.OP_POW: _post_pow,
+    ca.OP_CONSTPOW: _post_pow,
+    ca.OP_FMIN: _post_fminmax,
+    ca.OP_FMAX: _post_fminmax,
+    ca.OP_LT: _post_bool(0.0),
+    ca.OP_LE: _post_bool(0.0),
+    ca.OP_EQ: _post_bool(0.0),
+    ca.OP_NE: _post_bool(1.0),
+    ca.OP_AND: _post_logic,
+    ca.OP_OR: _post_logic,
+    ca.OP_NOT: _post_not,
+    ca.OP_IF_ELSE_ZERO: _post_if_else_zero,
+    ca.OP_COPYSIGN: _post_copysign,
+    **{op: _flag1(dom) for op, dom in _DOMAIN.items()},
+}
+_FLAG1, _FLAG2 = _flag1(), _flag2()
+_K_INPUT, _K_CONST, _K_OUTPUT, _K_ASSIGN, _K_UNARY, _K_BINARY = range(6)
+
+
+# ---------------------------------------------------------------- the program
+def _as_sx_function(f) -> ca.Function:
+    if not isinstance(f, ca.Function):
+        raise ModelError(f"interval: expected a casadi.Function; received {type(f).__name__}")
+    if not f.is_a("SXFunction"):
+        try:
+            f = f.expand()
+        except RuntimeError as exc:
+            raise ModelError(
+                f"interval: `{f.name()}` cannot be expanded to SX (it calls functions that "
+                f"cannot be walked): {exc}"
+            ) from exc
+    if not f.is_a("SXFunction"):
+        raise ModelError(f"interval: `{f.name()}` did not expand to an SXFunction")
+    return f
+
+
+class IntervalFunction:
+    """Interval evaluation of a ``casadi.Function`` on K boxes at once.
+
+    Parameters
+    ----------
+    f : casadi.Function
+        SX function (an MX function is expanded with ``f.expand()``). Inputs and outputs may be
+        sparse; boxes and enclosures are given on their nonzeros, in CasADi's nonzero order.
+
+    Raises
+    ------
+    ModelError
+        If ``f`` cannot be turned into an SX function or still calls other functions
+        (interpolants, Callbacks, external code) after ``expand()``.
+    NotImplementedError
+        If the instruction list contains an opcode without an interval rule.
+
+    Notes
+    -----
+    The instruction list is walked once, here; :meth:`evaluate` then runs a loop of numpy
+    operations on arrays of shape (K,), one per instruction.
+    """
+
+    def __init__(self, f):
+        f = _as_sx_function(f)
+        self.function = f
+        self.n_in = f.n_in()
+        self.n_out = f.n_out()
+        self.nnz_in = tuple(f.nnz_in(i) for i in range(self.n_in))
+        self.nnz_out = tuple(f.nnz_out(i) for i in range(self.n_out))
+        prog, n_work = [], 1
+        for k in range(f.n_instructions()):
+            op = f.instruction_id(k)
+            ins, outs = list(f.instruction_input(k)), list(f.instruction_output(k))
+            if op == ca.OP_INPUT:
+                prog.append((_K_INPUT, None, outs[0], ins[0], ins[1]))
+            elif op == ca.OP_OUTPUT:
+                prog.append((_K_OUTPUT, None, ins[0], outs[0], outs[1]))
+            elif op == ca.OP_CONST:
+                prog.append((_K_CONST, None, outs[0], float(f.instruction_constant(k)), 0))
+            elif op == ca.OP_ASSIGN:
+                prog.append((_K_ASSIGN, None, outs[0], ins[0], 0))
+            elif op in _UNARY:
+                post = _POST.get(op, _FLAG1)
+                prog.append((_K_UNARY, (_UNARY[op], post), outs[0], ins[0], 0))
+            elif op in _BINARY:
+                post = _POST.get(op, _FLAG2)
+                prog.append((_K_BINARY, (_BINARY[op], post), outs[0], ins[0], ins[1]))
+            elif op == ca.OP_CALL:
+                raise ModelError(
+                    f"interval: `{f.name()}` instruction {k} calls another function (e.g. an "
+                    f"interpolant, a Callback or external code) that cannot be expanded into SX "
+                    f"instructions; interval evaluation needs a plain SX expression graph"
+                )
+            else:
+                name = _OPNAMES.get(op, "unknown")
+                raise NotImplementedError(
+                    f"interval: `{f.name()}` instruction {k} uses opcode {op} ({name}), which "
+                    f"has no interval rule"
+                )
+            work = ins if op == ca.OP_OUTPUT else outs[:1] if op == ca.OP_INPUT else ins + outs
+            n_work = max([n_work, *(w + 1 for w in work)])
+        self._prog = prog
+        self._n_work = n_work
+        self.n_instructions = len(prog)
+
+    def _split(self, lo_list, hi_list):
+        if len(lo_list) != self.n_in or len(hi_list) != self.n_in:
+            raise ValueError(
+                f"interval: expected {self.n_in} input boxes; received {len(lo_list)} lower "
+                f"and {len(hi_list)} upper bounds"
+            )
+        arrs = [np.asarray(a, dtype=float) for a in (*lo_list, *hi_list)]
+        arrs = [a.reshape(-1, 1) if a.ndim < 2 else a for a in arrs]
+        K = max([1, *(a.shape[1] for a in arrs if a.ndim == 2)])
+        for j, a in enumerate(arrs):
+            n = self.nnz_in[j % self.n_in]
+            if a.ndim != 2 or a.shape[0] != n or a.shape[1] not in (1, K):
+                raise ValueError(
+                    f"interval: input {j % self.n_in} must have shape ({n}, {K}), ({n}, 1) or "
+                    f"({n},); received {a.shape}"
+                )
+        los, his = arrs[: self.n_in], arrs[self.n_in :]
+        with np.errstate(invalid="ignore"):
+            if any(np.any(lo > hi) for lo, hi in zip(los, his, strict=True)):
+                raise ValueError("interval: an input box has a lower bound above its upper")
+        return los, his, K
+
+    def evaluate(self, lo_list, hi_list, *, nan_flags: bool = False):
+        """Enclose every output nonzero over K boxes.
+
+        Parameters
+        ----------
+        lo_list, hi_list : sequence of array_like, one per input
+            Input ``i`` as an array of shape (nnz_in[i], K), or (nnz_in[i],) / (nnz_in[i], 1)
+            for one box shared by all K.
+        nan_flags : bool
+            Also return where an output may be NaN (undefined) at some point of the box.
+
+        Returns
+        -------
+        lo_out, hi_out : list of ndarray, shape (nnz_out[j], K)
+            Sound enclosure of output ``j`` on each box, over the points where it is defined
+            (``nan`` where it is defined nowhere in the box).
+        maybe_nan : list of ndarray of bool, shape (nnz_out[j], K)
+            Only with ``nan_flags=True``.
+        """
+        los, his, K = self._split(lo_list, hi_list)
+        wl, wh = np.zeros((self._n_work, K)), np.zeros((self._n_work, K))
+        wf = np.zeros((self._n_work, K), dtype=bool)
+        out_l = [np.zeros((n, K)) for n in self.nnz_out]
+        out_h = [np.zeros((n, K)) for n in self.nnz_out]
+        out_f = [np.zeros((n, K), dtype=bool) for n in self.nnz_out]
+        with np.errstate(all="ignore"):
+            for kind, fn, o, a, b in self._prog:
+                if kind == _K_BINARY:
+                    al, ah, bl, bh = wl[a], wh[a], wl[b], wh[b]
+                    lo, hi = fn[0](al, ah, bl, bh)
+                    wl[o], wh[o], wf[o] = fn[1](lo, hi, al, ah, wf[a], bl, bh, wf[b])
+                elif kind == _K_UNARY:
+                    al, ah = wl[a], wh[a]
+                    lo, hi = fn[0](al, ah)
+                    wl[o], wh[o], wf[o] = fn[1](lo, hi, al, ah, wf[a])
+                elif kind == _K_INPUT:
+                    wl[o], wh[o], wf[o] = los[a][b], his[a][b], False
+                elif kind == _K_CONST:
+                    wl[o], wh[o], wf[o] = a, a, not np.isfinite(a)
+                elif kind == _K_ASSIGN:
+                    wl[o], wh[o], wf[o] = wl[a], wh[a], wf[a]
+                else:
+                    out_l[a][b], out_h[a][b], out_f[a][b] = wl[o], wh[o], wf[o]
+        return (out_l, out_h, out_f) if nan_flags else (out_l, out_h)
+
+
+# ---------------------------------------------------------------- norms and results
+def norm_upper(lo, hi):
+    """Upper bound of :math:`\\|v\\|_2` for every vector v in the box [lo, hi].
+
+    Parameters
+    ----------
+    lo, hi : array_like, shape (m,) or (m, K)
+
+    Returns
+    -------
+    float or ndarray, shape (K,)
+        :math:`\\sqrt{\\sum_i \\max(lo_i^2, hi_i^2)}` rounded up (``nan`` if any bound is).
+    """
+    lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+    m = max(lo.shape[0] if lo.ndim else 1, 1)
+    with np.errstate(over="ignore", invalid="ignore"):
+        s = np.sum(_up(np.maximum(lo * lo, hi * hi)), axis=0)
+        # a sum of m nonnegative terms has relative rounding error below m * eps
+        s = _up(s * (1.0 + 2.0 * m * np.finfo(float).eps))
+        r = _up(np.sqrt(s))
+    return float(r) if np.ndim(r) == 0 else r
+
+
+@dataclass(frozen=True)
+class Enclosure:
+    """Range of each output nonzero of a function over one box.
+
+    Attributes
+    ----------
+    lo, hi : tuple of ndarray, shape (nnz_out[j],) each
+        Sound lower and upper bounds of output ``j``.
+    """
+
+    lo: tuple
+    hi: tuple
+
+    def to_dict(self) -> dict:
+        return {"lo": [a.tolist() for a in self.lo], "hi": [a.tolist() for a in self.hi]}
+
+
+@dataclass(frozen=True)
+class BBResult:
+    """Result of :func:`maximize_norm`.
+
+    Attributes
+    ----------
+    upper : float
+        Certified upper bound of :math:`\\sup_{x \\in B} \\|f(x)\\|_2`.
+    lower : float
+        :math:`\\|f(x^*)\\|_2` at ``argmax`` (plain float evaluation): a lower bound of the sup.
+    argmax : ndarray, shape (n,)
+        The point x* (concatenated input nonzeros).
+    boxes_evaluated : int
+        Number of boxes enclosed by interval evaluation.
+    converged : bool
+        Whether ``upper - lower <= tol_rel * upper`` was reached (never with ``upper = inf``).
+    message : str
+    """
+
+    upper: float
+    lower: float
+    argmax: np.ndarray = field(repr=False)
+    boxes_evaluated: int
+    converged: bool
+    message: str
+
+    def to_dict(self) -> dict:
+        return {**asdict(self), "argmax": np.asarray(self.argmax).tolist()}
+
+
+def _box(ifun: IntervalFunction, box_lo, box_hi):
+    n = sum(ifun.nnz_in)
+    lo = np.asarray(box_lo, dtype=float).reshape(-1)
+    hi = np.asarray(box_hi, dtype=float).reshape(-1)
+    if lo.shape != (n,) or hi.shape != (n,):
+        raise ValueError(
+            f"interval: `box_lo` and `box_hi` must have shape ({n},) (concatenated input "
+            f"nonzeros); received {lo.shape} and {hi.shape}"
+        )
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(lo <= hi)):
+        raise ValueError("interval: the box must be finite with `box_lo` <= `box_hi`")
+    return lo, hi
+
+
+def _per_input(ifun: IntervalFunction, x):
+    """Split a (n, K) array of concatenated inputs into one (nnz_in[i], K) block per input."""
+    return np.split(x, np.cumsum(ifun.nnz_in)[:-1], axis=0)
+
+
+def enclose(f, box_lo, box_hi) -> Enclosure:
+    """One-shot enclosure of every output nonzero of ``f`` over a box, without splitting.
+
+    Parameters
+    ----------
+    f : casadi.Function or IntervalFunction
+    box_lo, box_hi : array_like, shape (n,)
+        The box on the concatenated input nonzeros, n = sum of ``f.nnz_in(i)``.
+
+    Returns
+    -------
+    Enclosure
+    """
+    ifun = f if isinstance(f, IntervalFunction) else IntervalFunction(f)
+    lo, hi = _box(ifun, box_lo, box_hi)
+    ol, oh = ifun.evaluate(_per_input(ifun, lo[:, None]), _per_input(ifun, hi[:, None]))
+    return Enclosure(tuple(a[:, 0] for a in ol), tuple(a[:, 0] for a in oh))
+
+
+# ---------------------------------------------------------------- branch and bound
+def _point_function(f: ca.Function) -> ca.Function:
+    """The same function on one dense vector of concatenated input nonzeros -> output nonzeros."""
+    syms = [ca.SX.sym(f"x{i}", f.nnz_in(i)) for i in range(f.n_in())]
+    args = [ca.SX(f.sparsity_in(i), syms[i]) for i in range(f.n_in())]
+    outs = f.call(args)
+    nz = [e for o in outs for e in ca.SX(o).nonzeros()]
+    return ca.Function("point", [ca.vertcat(*syms)], [ca.vertcat(*nz) if nz else ca.SX(0, 1)])
+
+
+def maximize_norm(
+    f,
+    box_lo,
+    box_hi,
+    *,
+    split: Sequence[int] | None = None,
+    fixed: Mapping[int, float] | None = None,
+    tol_rel: float = 1e-3,
+    max_boxes: int = 20000,
+    batch: int = 256,
+) -> BBResult:
+    """Certified bracket of :math:`\\sup_{x \\in B} \\|f(x)\\|_2` by branch and bound.
+
+    The norm is over all output nonzeros of ``f``, concatenated. Each round takes the ``batch``
+    boxes with the largest upper bounds, bisects each along its widest dimension among ``split``,
+    encloses all children in one vectorised evaluation (upper bounds by :func:`norm_upper`) and
+    evaluates ``f`` at their midpoints (``f.map(K)``) for the lower bound. Children whose upper
+    bound does not exceed the lower bound are dropped (their bounds still count in ``upper``).
+
+    Parameters
+    ----------
+    f : casadi.Function
+    box_lo, box_hi : array_like, shape (n,)
+        The box B on the concatenated input nonzeros, n = sum of ``f.nnz_in(i)``.
+    split : sequence of int, optional
+        Indices (into the n entries) that may be bisected; the others stay whole. Default: all.
+    fixed : mapping int -> float, optional
+        Entries pinned to a value (the box is the point there); never split.
+    tol_rel : float
+        Stop when ``upper - lower <= tol_rel * upper``.
+    max_boxes : int
+        Stop once this many boxes have been enclosed.
+    batch : int
+        Boxes bisected per round (2 * batch children per vectorised evaluation).
+
+    Returns
+    -------
+    BBResult
+        ``upper`` is a sound upper bound of the sup over all of B (over the points where ``f``
+        is defined; the message says when it may be NaN somewhere); ``lower`` is attained at
+        ``argmax``.
+
+    Raises
+    ------
+    ModelError
+        If the enclosure is undefined (``nan``) on a box, i.e. ``f`` is undefined on all of it.
+    """
+    ifun = f if isinstance(f, IntervalFunction) else IntervalFunction(f)
+    f = ifun.function
+    lo, hi = _box(ifun, box_lo, box_hi)
+    n = lo.size
+    for i, v in (fixed or {}).items():
+        lo[i] = hi[i] = float(v)
+    can = np.zeros(n, dtype=bool)
+    can[np.arange(n) if split is None else np.asarray(split, dtype=int)] = True
+    for i in fixed or {}:
+        can[i] = False
+    point = _point_function(f)
+    maps: dict[int, ca.Function] = {}
+
+    maybe_nan = [False]
+
+    def upper_of(bl, bh):
+        ol, oh, of = ifun.evaluate(_per_input(ifun, bl.T), _per_input(ifun, bh.T), nan_flags=True)
+        maybe_nan[0] = maybe_nan[0] or any(np.any(a) for a in of)
+        u = np.atleast_1d(norm_upper(np.concatenate(ol, axis=0), np.concatenate(oh, axis=0)))
+        if np.any(np.isnan(u)):
+            raise ModelError(
+                f"interval: `{f.name()}` is undefined (nan enclosure) on a box of "
+                f"maximize_norm; restrict the box to the function's domain"
+            )
+        return u
+
+    def values_at(x):
+        k = x.shape[0]
+        if k not in maps:
+            maps[k] = point.map(k)
+        y = np.asarray(maps[k](x.T), dtype=float).reshape(-1, k)
+        with np.errstate(invalid="ignore"):
+            v = np.sqrt(np.sum(y * y, axis=0))
+        return np.where(np.isnan(v), -_INF, v)
+
+    def note():
+        return "; f may be NaN (undefined) in parts of the box" if maybe_nan[0] else ""
+
+    L, H = lo[None, :], hi[None, :]
+    U = upper_of(L, H)
+    mid0 = 0.5 * (lo + hi)
+    lower, argmax = float(values_at(mid0[None, :])[0]), mid0
+    evaluated, dropped_upper = 1, -_INF
+    while True:
+        upper = float(max(np.max(U) if U.size else -_INF, dropped_upper))
+        if np.isfinite(upper) and upper - lower <= tol_rel * upper:
+            return BBResult(upper, lower, argmax, evaluated, True, "converged" + note())
+        take = min(batch, U.size, (max_boxes - evaluated) // 2)
+        if take < 1:
+            message = f"max_boxes={max_boxes} reached"
+            break
+        sel = np.argpartition(-U, take - 1)[:take] if take < U.size else np.arange(U.size)
+        width = np.where(can, H[sel] - L[sel], -1.0)
+        dim = np.argmax(width, axis=1)
+        ok = width[np.arange(take), dim] > 0
+        if not np.any(ok):
+            message = "no splittable width left in the worst boxes"
+            break
+        sel, dim = sel[ok], dim[ok]
+        bl, bh = L[sel], H[sel]
+        rows = np.arange(sel.size)
+        m = 0.5 * (bl[rows, dim] + bh[rows, dim])
+        left_h, right_l = bh.copy(), bl.copy()
+        left_h[rows, dim] = m
+        right_l[rows, dim] = m
+        cl, ch = np.vstack([bl, right_l]), np.vstack([left_h, bh])
+        cu = upper_of(cl, ch)
+        evaluated += cl.shape[0]
+        mids = 0.5 * (cl + ch)
+        vals = values_at(mids)
+        j = int(np.argmax(vals))
+        if vals[j] > lower:
+            lower, argmax = float(vals[j]), mids[j]
+        keep = np.ones(U.size, dtype=bool)
+        keep[sel] = False
+        L, H, U = L[keep], H[keep], U[keep]
+        alive = cu > lower
+        if np.any(~alive):
+            dropped_upper = max(dropped_upper, float(np.max(cu[~alive])))
+        L, H = np.vstack([L, cl[alive]]), np.vstack([H, ch[alive]])
+        U = np.concatenate([U, cu[alive]])
+    return BBResult(upper, lower, argmax, evaluated, False, message + note())
