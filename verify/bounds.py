@@ -126,17 +126,23 @@ def _certify(F, blocks, settings, split_names=("t", "p"), components=True):
     return upper, comp, msg
 
 
-def _component_bound(iv, G, lo, hi, split, settings):
-    """Per-component sup |G_i| by bisection over the split dims (coarse, sound)."""
+def _component_bound(iv, G, lo, hi, split, settings, pieces: int = 64):
+    """Per-component sup |G_i|, certified: one vectorised interval evaluation over ``pieces``
+    sub-boxes that split the first split dimension (time) evenly and cover the whole box."""
     try:
-        comps = []
-        m = G.size1_out(0)
-        for i in range(m):
-            x = G.sx_in(0)
-            Gi = ca.Function("Gi", [x], [G(x)[i]])
-            comps.append(float(iv.maximize_norm(Gi, lo, hi, split=split,
-                                                max_boxes=64, tol_rel=1e-2).upper))
-        return np.asarray(comps)
+        d = split[0] if split else None
+        K = pieces if d is not None and hi[d] > lo[d] else 1
+        los = np.repeat(lo[:, None], K, axis=1)
+        his = np.repeat(hi[:, None], K, axis=1)
+        if K > 1:
+            edges = np.linspace(lo[d], hi[d], K + 1)
+            edges[-1] = hi[d]
+            los[d], his[d] = edges[:-1], edges[1:]
+        f = iv.IntervalFunction(G)
+        olo, ohi = f.evaluate([los], [his])
+        mag = np.maximum(np.abs(olo[0]), np.abs(ohi[0]))
+        comp = np.max(mag, axis=1)
+        return np.where(np.isnan(comp), np.inf, comp)
     except (NotImplementedError, ValueError):
         return None
 
@@ -364,11 +370,14 @@ def _zeta245(problem, settings, traj_sups):
         est, tname = ests[which]
         if not certified:
             note = f"{note}; closed form {closed_form:.4g} uses estimated sups".lstrip("; ")
+        # each component is at most the norm: the closed form bounds every component too
         return Figure.combine(which, estimate=est.value,
                               bound=closed_form if certified else None,
                               bound_method=tag if certified else "",
                               where={"trajectory": tname, "t": est.where["t"][0]},
-                              components_est=est.components, dominant=dom, note=note)
+                              components_est=est.components,
+                              components_bound=np.full(6, closed_form) if certified else None,
+                              dominant=dom, note=note)
 
     z2 = mk("zeta2", b2,
             "sqrt(W_B V_B): closed form 1/4 sqrt(W_B V_B) sup||gamma_d_dot||")
