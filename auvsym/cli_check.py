@@ -57,7 +57,6 @@ def _run(args) -> int:
     from auvsym.problem import build_problem
     from auvsym.verify import check_gains
     from auvsym.verify import report as rep
-
     from auvsym.verify.sampling import set_compile
 
     set_compile(not args.no_compile)

@@ -60,6 +60,16 @@ def terminal(d: dict) -> str:
                  "estimate <= true sup <= bound)")
     parts.append(_table(_fig_rows(d), ("figure", "value", "method", "estimate", "bound", "gap",
                                        "dominant term / note")))
+    tr = d["bounds"]["trajectory"]
+    parts.append("")
+    parts.append("Trajectory set (sup over t in [0, T] and the parameter boxes; value [method])")
+    parts.append("  " + ", ".join(f"sup||{k}|| = {_g(f['value'])} [{f['method']}]"
+                                  for k, f in {**tr["eta_d"], **tr["gamma_d"]}.items()))
+    for tname, items in tr["growing"].items():
+        if items:
+            parts.append(f"  `{tname}` grows without bound in: " + ", ".join(
+                it["component"] + ("" if not it["order"] else f"^({it['order']})")
+                for it in items))
     rho = d["bounds"]["rho"]
     parts.append("")
     parts.append(f"rho(s) ({rho['method']}): " + ", ".join(

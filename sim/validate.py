@@ -1,0 +1,287 @@
+"""Theorem 2's predictions against a run (SPEC sections 6-7).
+
+Along the run, on the output grid:
+
+* realized ``sup ||N_d||``, ``sup ||N_B||``, ``sup ||N_d_dot||``, ``||N_B_dot|| - zeta5 ||e2||``
+  and ``||N_tilde|| / (rho(||z||) ||z||)`` against check-gains' zeta1..zeta5 and rho. A realized
+  value above an *estimate* means the estimate (a lower bound of the sup found by sampling) was
+  wrong; above a *bound* it means a bug. Either is reported loudly;
+* the operating region check-gains assumed: ``||z|| <= R_op``, ``||r_dot|| <= r_dot_max``,
+  ``|cos(theta)| >= cos_min``, the weight balls;
+* ``P(t) = P(0) - int_0^t L >= 0`` (37) and ``V(t)`` of (39) non-increasing, with ideal weights
+  from an offline least-squares fit of f_d (V = V_hat(0), W by linear least squares of
+  ``W^T sigma(V^T gamma_d) = f_d`` along the run's desired trajectory) and ``beta2`` from
+  check-gains' choices. L is taken in the form of Patre et al. 2008,
+  ``L = r^T (N_B1 + N_d - beta1 sgn(e2)) + e2_dot^T N_B2 - beta2 ||e2||^2``: the paper prints
+  the last two signs flipped, which does not cancel the ``e2_dot^T N_B2`` term of V_dot. These
+  are predictions only when the conditions (35) hold; otherwise they are reported for
+  information;
+* e1 -> 0: the largest ``|e1_i|`` over the final window (the last 10 % of the horizon) against a
+  threshold (docs/simulate.md explains the default).
+
+Without check-gains results (None) the comparisons that need them are marked "n/a" and say so.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["E1_THRESHOLD", "FINAL_WINDOW", "validate", "run_check_gains", "ideal_weights"]
+
+#: Default e1 -> 0 threshold on max |e1_i| over the final window [m or rad] (docs/simulate.md).
+E1_THRESHOLD = 1e-3
+#: Fraction of the horizon that forms the final window.
+FINAL_WINDOW = 0.1
+#: Relative tolerance of the V(t) non-increase check (of max V on the run).
+V_RTOL = 1e-3
+
+
+def run_check_gains(problem):
+    """check-gains' result dict for ``problem`` and where it came from, or (None, why not)."""
+    try:
+        from auvsym import verify
+    except ImportError as exc:
+        return None, f"auvsym.verify not importable ({exc})"
+    fn = getattr(verify, "check_gains", None)
+    if fn is None:
+        return None, "auvsym.verify.check_gains does not exist yet"
+    try:
+        return fn(problem).to_dict(), "auvsym.verify.check_gains"
+    except Exception as exc:  # noqa: BLE001 -- a collaborator's failure must not stop the run
+        return None, f"auvsym.verify.check_gains failed: {type(exc).__name__}: {exc}"
+
+
+def _cumtrapz(y, t):
+    out = np.zeros_like(y)
+    if y.size > 1:
+        out[1:] = np.cumsum(0.5 * (y[1:] + y[:-1]) * np.diff(t))
+    return out
+
+
+def _logistic(x):
+    return 0.5 * (1.0 + np.tanh(0.5 * x))
+
+
+def _gammas(jet):
+    n = jet.shape[0]
+    one = np.ones((n, 1))
+    gam = np.hstack([one, jet[:, :, 0], jet[:, :, 1], jet[:, :, 2]])
+    gam_dot = np.hstack([0 * one, jet[:, :, 1], jet[:, :, 2], jet[:, :, 3]])
+    return gam, gam_dot
+
+
+def ideal_weights(problem, jet):
+    """Ideal weights (W, V) for the P and V checks: V = V_hat(0), W by least squares.
+
+    Parameters
+    ----------
+    problem : Problem
+    jet : ndarray, shape (N, 6, 5)
+        Desired jet along the run.
+
+    Returns
+    -------
+    W : ndarray (N2 + 1, 6), V : ndarray (19, N2), residual_rms : float
+    """
+    V = np.asarray(problem.V_hat0, float)
+    fdf = problem.error_system.f_d_function.map(jet.shape[0])
+    fd = np.asarray(fdf(np.hstack(list(jet)))[0], float).T  # (N, 6)
+    gam, _ = _gammas(jet)
+    sig = np.hstack([np.ones((jet.shape[0], 1)), _logistic(gam @ V)])
+    W, *_ = np.linalg.lstsq(sig, fd, rcond=None)
+    res = fd - sig @ W
+    return W, V, float(np.sqrt(np.mean(res**2)))
+
+
+def _row(check, realized, predicted, holds, note, predicted_by_theorem=True):
+    return {"check": check, "realized": None if realized is None else float(realized),
+            "predicted": None if predicted is None else float(predicted), "holds": holds,
+            "predicted_by_theorem": predicted_by_theorem, "note": note}
+
+
+def _against(check, realized, fig, label, warnings):
+    """Compare a realized sup with a check-gains figure {value, method, estimate, bound}."""
+    if fig is None:
+        return _row(check, realized, None, None, "n/a: no check-gains figure")
+    value, method = fig.get("value"), fig.get("method", "estimate")
+    if value is None:
+        return _row(check, realized, None, None, f"n/a: {label} has no value")
+    holds = bool(realized <= value)
+    note = f"{label} ({method})"
+    if not holds:
+        if method == "estimate":
+            note = f"ESTIMATE WRONG: realized {realized:.4g} > {label} estimate {value:.4g}"
+        else:
+            note = f"BOUND VIOLATED (a bug): realized {realized:.4g} > {label} bound {value:.4g}"
+        warnings.append(note)
+    return _row(check, realized, value, holds, note)
+
+
+def _rho_at(rho: dict, s):
+    """rho(s) from check-gains' table, stepped up (the next tabulated s at or above)."""
+    ss = np.asarray(rho["s"], float)
+    vv = np.asarray(rho["value"], float)
+    idx = np.searchsorted(ss, s, side="left")
+    out = np.where(idx < ss.size, vv[np.minimum(idx, ss.size - 1)], np.inf)
+    return out
+
+
+def validate(result, series: dict, check: dict | None, *, check_source: str = "",
+             e1_threshold: float = E1_THRESHOLD, final_window: float = FINAL_WINDOW) -> dict:
+    """The theorem table of a run.
+
+    Parameters
+    ----------
+    result : SimResult
+    series : dict
+        From :func:`auvsym.sim.outputs.time_series`.
+    check : dict or None
+        check-gains' ``CheckResult.to_dict()``; None skips what needs it.
+    check_source : str
+        Where ``check`` came from, or why it is missing (shown in the table).
+    e1_threshold, final_window : float
+
+    Returns
+    -------
+    dict
+        ``rows`` (list of {check, realized, predicted, holds (True/False/None),
+        predicted_by_theorem, note}), ``warnings``, ``verdict``, ``check_source``,
+        ``ideal_weight_fit_rms``.
+    """
+    cl = result.closed_loop
+    prob = cl.problem
+    reg = prob.config.region
+    t = series["t"]
+    warnings: list[str] = []
+    rows = []
+    bounds = (check or {}).get("bounds", {})
+    verdict = (check or {}).get("verdict")
+    theorem_applies = verdict == "holds"
+    nrm = lambda a: np.linalg.norm(a, axis=1)  # noqa: E731
+
+    e2 = series["e2"]
+    rows.append(_against("sup ||N_d|| <= zeta1", nrm(series["N_d"]).max(),
+                         bounds.get("zeta1"), "zeta1", warnings))
+    rows.append(_against("sup ||N_B|| <= zeta2", nrm(series["N_B"]).max(),
+                         bounds.get("zeta2"), "zeta2", warnings))
+    rows.append(_against("sup ||N_d_dot|| <= zeta3", nrm(series["N_d_dot"]).max(),
+                         bounds.get("zeta3"), "zeta3", warnings))
+    z5 = (bounds.get("zeta5") or {}).get("value")
+    if z5 is not None:
+        rows.append(_against("||N_B_dot|| - zeta5 ||e2|| <= zeta4",
+                             (nrm(series["N_B_dot"]) - z5 * nrm(e2)).max(),
+                             bounds.get("zeta4"), "zeta4", warnings))
+    else:
+        rows.append(_row("||N_B_dot|| - zeta5 ||e2|| <= zeta4", nrm(series["N_B_dot"]).max(),
+                         None, None, "n/a: no zeta5 (realized: sup ||N_B_dot||)"))
+    rho = bounds.get("rho")
+    zn = series["z_norm"]
+    if rho and rho.get("s"):
+        mask = zn > 0
+        ratio = np.zeros_like(zn)
+        ratio[mask] = nrm(series["N_tilde"])[mask] / (_rho_at(rho, zn[mask]) * zn[mask])
+        rows.append(_against("||N_tilde|| / (rho(||z||) ||z||) <= 1", ratio.max(),
+                             {"value": 1.0, "method": rho.get("method", "estimate")}, "rho",
+                             warnings))
+    else:
+        rows.append(_row("||N_tilde|| <= rho(||z||) ||z||", None, None, None,
+                         "n/a: no rho table"))
+
+    # operating region (config, no check-gains needed)
+    rows.append(_row("max ||z|| <= R_op", zn.max(), reg.R_op, bool(zn.max() <= reg.R_op),
+                     "operating region (config region.R_op)"))
+    rd = nrm(series["r_dot"]).max()
+    rows.append(_row("max ||r_dot|| <= r_dot_max", rd, reg.r_dot_max, bool(rd <= reg.r_dot_max),
+                     "assumption (config region.r_dot_max)"))
+    cmin = np.abs(np.cos(series["eta"][:, 4])).min()
+    rows.append(_row("min |cos(theta)| >= cos_min", cmin, reg.cos_min, bool(cmin >= reg.cos_min),
+                     "Euler singularity guard", True))
+    c = prob.controller
+    for name, key, ball in (("W_hat", "W_norm", c.W_B), ("V_hat", "V_norm", c.V_B)):
+        m2 = float(series[key].max() ** 2)
+        rows.append(_row(f"max ||{name}||_F^2 <= {name[0]}_B", m2, ball,
+                         bool(m2 <= ball * (1 + 1e-9)), "projection ball (Property 3)"))
+    for r in rows[-5:]:
+        if r["holds"] is False:
+            warnings.append(f"the run left the region check-gains assumed: {r['check']} "
+                            f"(realized {r['realized']:.4g}, limit {r['predicted']:.4g})")
+
+    # P(t) >= 0 and V(t) non-increasing
+    fit_rms = None
+    beta2 = (check or {}).get("choices", {}).get("beta2")
+    if beta2 is None:
+        for name in ("P(t) = P(0) - int L >= 0", "V(t) of (39) non-increasing"):
+            why = check_source or "none"
+            rows.append(_row(name, None, None, None,
+                             f"n/a: needs beta2 from check-gains ({why})"))
+    else:
+        P, V, fit_rms = _lyapunov(prob, cl, series, float(beta2))
+        tag = "" if theorem_applies else " (no prediction: conditions (35) fail)"
+        rows.append(_row("P(t) = P(0) - int L >= 0", P.min(), 0.0, bool(P.min() >= 0),
+                         f"min P; P(0) = {P[0]:.4g}{tag}", theorem_applies))
+        rise = float(np.max(V - np.minimum.accumulate(V)))
+        tol = V_RTOL * float(np.max(np.abs(V)))
+        rows.append(_row("V(t) of (39) non-increasing", rise, tol, bool(rise <= tol),
+                         f"largest rise of V; V(0) = {V[0]:.4g}, tol = {V_RTOL:g} max|V|{tag}",
+                         theorem_applies))
+        if theorem_applies:
+            for r in rows[-2:]:
+                if r["holds"] is False:
+                    warnings.append(f"the conditions hold but {r['check']} failed along the run")
+
+    # e1 -> 0
+    horizon = float(t[-1]) if t.size else 0.0
+    win = t >= (1.0 - final_window) * horizon
+    e1max = float(np.abs(series["e1"][win]).max()) if win.any() else float("nan")
+    rows.append(_row(f"e1 -> 0: max |e1_i| over t >= {(1 - final_window) * horizon:.4g} s",
+                     e1max, e1_threshold, bool(e1max <= e1_threshold),
+                     "final window; threshold from docs/simulate.md", theorem_applies))
+    if check is None:
+        warnings.append(f"no check-gains results ({check_source}): the zeta/rho comparisons "
+                        "and the P/V checks were skipped")
+    return {"rows": rows, "warnings": warnings, "verdict": verdict,
+            "check_source": check_source, "ideal_weight_fit_rms": fit_rms,
+            "e1_threshold": e1_threshold, "final_window": final_window}
+
+
+def _lyapunov(prob, cl, series, beta2: float):
+    """P(t) (37) and V(t) (39) along the run; ideal weights from :func:`ideal_weights`."""
+    t = series["t"]
+    X = series["x"]
+    n = t.size
+    c = prob.controller
+    jet = cl.trajectory.evaluate(t, cl.p[: cl.n_traj_p])
+    Wi, Vi, fit_rms = ideal_weights(prob, jet)
+    gam, gam_dot = _gammas(jet)
+    nW, nV = c.n_W, c.n_V
+    Wh = X[:, 12 : 12 + nW].reshape(n, 6, c.hidden + 1).transpose(0, 2, 1)
+    Vh = X[:, 12 + nW : 12 + nW + nV].reshape(n, c.hidden, 19).transpose(0, 2, 1)
+    gains = prob.gains
+    beta1, alpha = gains["beta"], gains["alpha"]
+    e1, e2, r = series["e1"], series["e2"], series["r"]
+    N_d, N_B = series["N_d"], series["N_B"]
+    Wt, Vt = Wi[None] - Wh, Vi[None] - Vh
+    s = _logistic(np.einsum("nij,ni->nj", Vh, gam))
+    dsig = s * (1 - s)  # (n, N2): sigma' = [0; diag(dsig)]
+
+    def wsv(Wm, Vm):
+        """W^T sigma' V^T gamma_d_dot for per-sample (or shared) W, V."""
+        v = np.einsum("nij,ni->nj", np.broadcast_to(Vm, Vh.shape), gam_dot) * dsig
+        return np.einsum("nij,nj->ni", np.broadcast_to(Wm, Wh.shape)[:, 1:, :].transpose(0, 2, 1),
+                         v)
+
+    N_B1 = -wsv(Wi[None], Vh) - wsv(Wh, Vt)
+    N_B2 = wsv(Wh, Vt) + wsv(Wt, Vh)
+    e2_dot = r - alpha * e2
+    L = np.sum(r * (N_B1 + N_d - beta1 * np.sign(e2)), 1) + np.sum(e2_dot * N_B2, 1) \
+        - beta2 * np.sum(e2**2, 1)
+    P0 = float(np.sum(beta1 * np.abs(e2[0])) - e2[0] @ (N_d[0] + N_B[0]))
+    P = P0 - _cumtrapz(L, t)
+    G1i = np.linalg.inv(c.Gamma1)
+    G2i = np.linalg.inv(c.Gamma2)
+    Q = 0.5 * float(np.min(alpha)) * (np.einsum("nij,ik,nkj->n", Wt, G1i, Wt)
+                                      + np.einsum("nij,ik,nkj->n", Vt, G2i, Vt))
+    M = np.asarray(prob.vehicle.M, float)
+    V = 0.5 * np.sum(e1**2, 1) + 0.5 * np.sum(e2**2, 1) + 0.5 * np.einsum("ni,ij,nj->n", r, M, r) \
+        + P + Q
+    return P, V, fit_rms

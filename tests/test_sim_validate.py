@@ -1,0 +1,87 @@
+"""sim/validate.py: the theorem table against hand-made check-gains results."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from auvsym.sim import outputs, simulate, validate
+
+import auvsym
+
+PAPER_CONFIG = Path(__file__).resolve().parents[1] / "examples" / "fischer2011.yaml"
+
+
+def fig(value, method="estimate"):
+    return {"value": value, "method": method, "estimate": value if method == "estimate" else None,
+            "bound": value if method == "bound" else None}
+
+
+def check_dict(zeta1=100.0, zeta1_method="bound", verdict="fails", beta2=0.01):
+    return {
+        "bounds": {"zeta1": fig(zeta1, zeta1_method), "zeta2": fig(1e5), "zeta3": fig(1e4),
+                   "zeta4": fig(1e6), "zeta5": fig(1e3),
+                   "rho": {"s": [0.1, 1.0, 10.0], "value": [1e6, 1e6, 2e6],
+                           "method": "estimate"},
+                   "Jbar": fig(1.5), "m_low": fig(10.0, "bound"), "m_high": fig(100.0, "bound")},
+        "conditions": [{"id": "35a", "lhs": 0.3, "rhs": 1.0, "holds": False}],
+        "verdict": verdict,
+        "choices": {"k_B": 0.25, "beta2": beta2, "lambda1": 0.01},
+    }
+
+
+@pytest.fixture(scope="module")
+def run():
+    pb = auvsym.build_problem(PAPER_CONFIG)
+    res = simulate(pb, horizon=3.0, compile=False)
+    return res, outputs.time_series(res)
+
+
+def test_without_check_results_the_comparisons_are_na(run):
+    res, series = run
+    table = validate.validate(res, series, None, check_source="not available")
+    zeta = [r for r in table["rows"] if "zeta" in r["check"] or "rho" in r["check"]]
+    assert zeta and all(r["holds"] is None and "n/a" in r["note"] for r in zeta)
+    pv = [r for r in table["rows"] if r["check"].startswith(("P(t)", "V(t)"))]
+    assert len(pv) == 2 and all(r["holds"] is None for r in pv)
+    region = [r for r in table["rows"] if "R_op" in r["check"]]
+    assert region[0]["holds"] is True  # needs only the config
+    assert any("no check-gains results" in w for w in table["warnings"])
+
+
+def test_an_estimate_below_the_realized_value_is_called_wrong(run):
+    res, series = run
+    realized = float(np.linalg.norm(series["N_d"], axis=1).max())
+    table = validate.validate(res, series, check_dict(zeta1=realized / 2,
+                                                      zeta1_method="estimate"))
+    row = next(r for r in table["rows"] if "zeta1" in r["check"])
+    assert row["holds"] is False and "ESTIMATE WRONG" in row["note"]
+    assert row["realized"] == pytest.approx(realized)
+    assert any("ESTIMATE WRONG" in w for w in table["warnings"])
+
+
+def test_a_violated_bound_is_called_a_bug(run):
+    res, series = run
+    table = validate.validate(res, series, check_dict(zeta1=1e-9, zeta1_method="bound"))
+    row = next(r for r in table["rows"] if "zeta1" in r["check"])
+    assert row["holds"] is False and "BOUND VIOLATED" in row["note"]
+
+
+def test_generous_figures_hold_and_P_is_computed(run):
+    res, series = run
+    table = validate.validate(res, series, check_dict(verdict="holds"))
+    by = {r["check"]: r for r in table["rows"]}
+    assert by["sup ||N_d|| <= zeta1"]["holds"] is True
+    p_row = by["P(t) = P(0) - int L >= 0"]
+    assert p_row["realized"] is not None and p_row["predicted_by_theorem"] is True
+    assert table["ideal_weight_fit_rms"] is not None
+    assert table["verdict"] == "holds"
+
+
+def test_e1_window_uses_the_threshold(run):
+    res, series = run
+    strict = validate.validate(res, series, None, e1_threshold=1e-12)
+    row = next(r for r in strict["rows"] if r["check"].startswith("e1 -> 0"))
+    assert row["holds"] is False
+    loose = validate.validate(res, series, None, e1_threshold=10.0)
+    row = next(r for r in loose["rows"] if r["check"].startswith("e1 -> 0"))
+    assert row["holds"] is True
