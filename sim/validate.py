@@ -114,6 +114,12 @@ def _against(check, realized, fig, label, warnings):
         else:
             note = f"BOUND VIOLATED (a bug): realized {realized:.4g} > {label} bound {value:.4g}"
         warnings.append(note)
+    est = fig.get("estimate")
+    if holds and method == "bound" and isinstance(est, (int, float)) and realized > est:
+        # inside the certified bound, but above what the sampler found: its estimate was low
+        note = (f"{label} (bound); ESTIMATE WRONG: realized {realized:.4g} > estimate "
+                f"{est:.4g} (the sampler missed larger values)")
+        warnings.append(note)
     return _row(check, realized, value, holds, note)
 
 
