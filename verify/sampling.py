@@ -133,19 +133,49 @@ def _mapped(F: ca.Function, chunk: int) -> ca.Function:
     return fm
 
 
+class _Buffered:
+    """A mapped Function called on preallocated numpy memory (``Function.buffer``): converting
+    large DM results to numpy costs far more than evaluating small functions."""
+
+    def __init__(self, fm: ca.Function):
+        self.buf, self.trigger = fm.buffer()
+        self.ins = [np.zeros(fm.nnz_in(i)) for i in range(fm.n_in())]
+        self.outs = [np.zeros(fm.nnz_out(i)) for i in range(fm.n_out())]
+        for i, a in enumerate(self.ins):
+            if a.size:
+                self.buf.set_arg(i, memoryview(a))
+        for i, a in enumerate(self.outs):
+            self.buf.set_res(i, memoryview(a))
+
+    def __call__(self, parts: list[np.ndarray]) -> np.ndarray:
+        for a, part in zip(self.ins, parts, strict=True):
+            if a.size:
+                a[:] = part.ravel(order="F")  # casadi stores column-major
+        self.trigger()
+        return self.outs[0]
+
+
+_BUFFERS: dict = {}
+
+
 def _evaluate(F: ca.Function, cols: list[np.ndarray], chunk: int) -> np.ndarray:
     n = cols[0].shape[1]
     chunk = min(chunk, n)
     fm = _mapped(F, chunk)
-    out = []
+    call = _BUFFERS.get(id(fm))
+    if call is None or call[0] is not fm:
+        call = (fm, _Buffered(fm))
+        _BUFFERS[id(fm)] = call
+    m = F.nnz_out(0)
+    out = np.empty((m, n))
     for s in range(0, n, chunk):
         part = [c[:, s : s + chunk] for c in cols]
         k = part[0].shape[1]
         if k < chunk:  # pad the last chunk so that one compiled size serves every call
             part = [np.concatenate([p, np.repeat(p[:, -1:], chunk - k, axis=1)], axis=1)
                     for p in part]
-        out.append(np.asarray(fm(*part)).reshape(-1, chunk)[:, :k])
-    return np.concatenate(out, axis=1)
+        out[:, s : s + k] = call[1](part).reshape((m, chunk), order="F")[:, :k]
+    return out
 
 
 def _local_problem(F: ca.Function, domain: Domain, weights: np.ndarray | None):
@@ -195,8 +225,7 @@ def _maximise_locally(objf, domain: Domain, start: list[np.ndarray], maxiter: in
         k += b.size
 
     def fun(x):
-        o, g = objf(x)
-        return float(o), np.asarray(g).ravel()
+        return objf(x)
 
     res = minimize(fun, x0, jac=True, method="SLSQP", bounds=bounds, constraints=cons,
                    options={"maxiter": maxiter, "ftol": 1e-12})
@@ -233,17 +262,17 @@ def _ascend(objf, domain: Domain, start: list[np.ndarray], maxiter: int):
     x = np.concatenate([s for s, b in zip(start, domain.blocks, strict=True)
                         if b.kind != "fixed"])
     o, g = objf(x)
-    f, g = -float(o), -np.asarray(g).ravel()
+    f, g = -o, -g
     scale = max(max((b.radius if b.kind == "ball" else float(np.max(b.hi - b.lo, initial=0)))
                     for b in domain.free), 1e-12)
     step = 0.05 * scale / max(np.linalg.norm(g), 1e-300)
     for _ in range(4 * maxiter):
         xn = _project(x + step * g, domain)
         on, gn = objf(xn)
-        fn = -float(on)
+        fn = -on
         if np.isfinite(fn) and fn > f:
             rel = (fn - f) / max(abs(fn), 1e-300)
-            x, f, g = xn, fn, -np.asarray(gn).ravel()
+            x, f, g = xn, fn, -gn
             step *= 1.5
             if rel < 1e-13:
                 break
@@ -265,10 +294,19 @@ def local_max(objf, domain: Domain, start: list[np.ndarray], maxiter: int = 60,
     return x
 
 
-def local_problem(F: ca.Function, domain: Domain, weights=None) -> ca.Function:
+def local_problem(F: ca.Function, domain: Domain, weights=None):
     """The objective -sum w_i F_i^2 and its gradient over the free blocks (see local_max),
-    compiled like the sampled evaluations when compilation is enabled."""
-    return _compiled(_local_problem(F, domain, weights))
+    compiled like the sampled evaluations when compilation is enabled; a callable
+    ``x -> (objective, gradient)`` on numpy arrays."""
+    f = _compiled(_local_problem(F, domain, weights))
+    b = _Buffered(f)
+
+    def objf(x):
+        b.ins[0][:] = x
+        b.trigger()
+        return float(b.outs[0][0]), b.outs[1].copy()
+
+    return objf
 
 
 def _compiled(f: ca.Function) -> ca.Function:
