@@ -129,23 +129,27 @@ class Controller:
         """(20): ``(k_s + 1) alpha e2 + beta sgn(e2)`` (sign(0) = 0)."""
         return (gains.ks + 1) * gains.alpha * e2 + gains.beta * ca.sign(e2)
 
-    def W_hat_dot(self, W_hat, V_hat, jet, e2):
-        """(22) with projection, shape (N2 + 1, 6)."""
-        return nn.W_hat_dot(
-            W_hat, V_hat, nn.gamma_d(jet), nn.gamma_d_dot(jet), e2, self._G1, self.W_B
-        )
+    def W_hat_dot(self, W_hat, V_hat, jet, e2, project: bool = True):
+        """(22), with projection unless ``project`` is False, shape (N2 + 1, 6)."""
+        return nn.W_hat_dot(W_hat, V_hat, nn.gamma_d(jet), nn.gamma_d_dot(jet), e2, self._G1,
+                            self.W_B if project else None)
 
-    def V_hat_dot(self, W_hat, V_hat, jet, e2):
-        """(23) with projection, shape (19, N2)."""
-        return nn.V_hat_dot(
-            W_hat, V_hat, nn.gamma_d(jet), nn.gamma_d_dot(jet), e2, self._G2, self.V_B
-        )
+    def V_hat_dot(self, W_hat, V_hat, jet, e2, project: bool = True):
+        """(23), with projection unless ``project`` is False, shape (19, N2)."""
+        return nn.V_hat_dot(W_hat, V_hat, nn.gamma_d(jet), nn.gamma_d_dot(jet), e2, self._G2,
+                            self.V_B if project else None)
 
-    def state_dot(self, x_c, jet, e2, gains: GainSymbols):
+    @property
+    def isotropic_gains(self) -> bool:
+        """Both adaptation gains are multiples of the identity (Gamma = gamma I)."""
+        return all(np.allclose(G, G[0, 0] * np.eye(G.shape[0]), rtol=0, atol=0)
+                   for G in (self.Gamma1, self.Gamma2))
+
+    def state_dot(self, x_c, jet, e2, gains: GainSymbols, project: bool = True):
         """Derivative of the controller state [vec(W_hat_dot); vec(V_hat_dot); v_dot]."""
         W, V, _ = self.unpack_state(x_c)
         return ca.vertcat(
-            ca.vec(self.W_hat_dot(W, V, jet, e2)),
-            ca.vec(self.V_hat_dot(W, V, jet, e2)),
+            ca.vec(self.W_hat_dot(W, V, jet, e2, project)),
+            ca.vec(self.V_hat_dot(W, V, jet, e2, project)),
             self.v_dot(e2, gains),
         )

@@ -239,6 +239,9 @@ class ErrorSystem:
         What runs on the vehicle: measured eta, nu (6,), the desired jet (6, 5) (columns 0..3
         used), the controller state x_c = [vec W_hat; vec V_hat; v] and e2(0).
         """
+        return self._controller(project=True)
+
+    def _controller(self, project: bool) -> ca.Function:
         c = self.controller
         eta = ca.SX.sym("eta", 6)
         nu = ca.SX.sym("nu", 6)
@@ -251,7 +254,7 @@ class ErrorSystem:
         e2 = nu_d - nu
         W, V, v = c.unpack_state(x_c)
         tau = c.tau(e2, e2_0, W, V, v, jet, g)
-        x_c_dot = c.state_dot(x_c, jet, e2, g)
+        x_c_dot = c.state_dot(x_c, jet, e2, g, project=project)
         return ca.Function("controller", [eta, nu, jet, x_c, e2_0, g.p], [tau, x_c_dot, e1, e2],
                            ["eta", "nu", "jet", "x_c", "e2_0", "gains"],
                            ["tau", "x_c_dot", "e1", "e2"])
@@ -266,13 +269,20 @@ class ErrorSystem:
         weight estimates are projected radially back onto their balls
         ``||W_hat||_F^2 <= W_B``, ``||V_hat||_F^2 <= V_B`` (the continuous projection cannot
         keep a finite step inside).
+
+        With isotropic adaptation gains (Gamma1, Gamma2 multiples of I, as in the paper) the
+        step is the *projected Euler* rule: the unprojected update, then the radial projection.
+        Its limit as dt -> 0 is the projected ODE of (22), (23) (for Gamma = gamma I, proj is
+        the Euclidean projection onto the tangent cone of the ball), and it skips the projection
+        terms that otherwise dominate the step's cost. With anisotropic gains the continuous
+        projection term (an oblique projection) is kept inside the step as well.
         """
         if rule != "euler":
             raise ValueError(f"controller step: unknown rule `{rule}`; expected euler")
         if not dt > 0:
             raise ValueError(f"controller step: `dt` must be positive; received {dt}")
         c = self.controller
-        f = self.controller_function
+        f = self._controller(project=not c.isotropic_gains)
         ins = f.sx_in()
         tau, x_c_dot, e1, e2 = f(*ins)
         x_c = ins[3]

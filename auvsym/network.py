@@ -98,15 +98,19 @@ def project(theta, Y, Gamma, bound: float):
     return ca.if_else(outside, Y - gtheta * (inner / den), Y)
 
 
-def W_hat_dot(W_hat, V_hat, gamma, gamma_dot, e2, Gamma1, W_B: float):
-    """Update law (22): ``proj(Gamma1 sigma_hat' V_hat^T gamma_d_dot e2^T)``, shape (N2+1, 6)."""
+def W_hat_dot(W_hat, V_hat, gamma, gamma_dot, e2, Gamma1, W_B: float | None):
+    """Update law (22): ``proj(Gamma1 sigma_hat' V_hat^T gamma_d_dot e2^T)``, shape (N2+1, 6).
+
+    ``W_B = None`` returns the update without projection."""
     sp = sigma_prime(ca.mtimes(V_hat.T, gamma))
     Y = ca.mtimes([Gamma1, sp, V_hat.T, gamma_dot, e2.T])
-    return project(W_hat, Y, Gamma1, W_B)
+    return Y if W_B is None else project(W_hat, Y, Gamma1, W_B)
 
 
-def V_hat_dot(W_hat, V_hat, gamma, gamma_dot, e2, Gamma2, V_B: float):
-    """Update law (23): ``proj(Gamma2 gamma_d_dot (sigma_hat'^T W_hat e2)^T)``, shape (19, N2)."""
+def V_hat_dot(W_hat, V_hat, gamma, gamma_dot, e2, Gamma2, V_B: float | None):
+    """Update law (23): ``proj(Gamma2 gamma_d_dot (sigma_hat'^T W_hat e2)^T)``, shape (19, N2).
+
+    ``V_B = None`` returns the update without projection."""
     sp = sigma_prime(ca.mtimes(V_hat.T, gamma))
     Y = ca.mtimes([Gamma2, gamma_dot, ca.mtimes([sp.T, W_hat, e2]).T])
-    return project(V_hat, Y, Gamma2, V_B)
+    return Y if V_B is None else project(V_hat, Y, Gamma2, V_B)
