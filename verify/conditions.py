@@ -14,19 +14,14 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import minimize_scalar
 
+from .figures import json_number as _num
+
 __all__ = ["Condition", "Verdict", "check", "best_split", "initial_y", "SUGGEST_MARGIN"]
 
 #: Suggested gains exceed the required values by this factor.
 SUGGEST_MARGIN = 1.05
 #: beta2 is chosen this much above zeta5 (35b asks for strict inequality).
 BETA2_MARGIN = 1.0 + 1e-6
-
-
-def _num(x):
-    if x is None:
-        return None
-    x = float(x)
-    return x if math.isfinite(x) else ("inf" if x > 0 else "-inf")
 
 
 @dataclass(frozen=True)

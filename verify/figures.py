@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Figure", "Bounds", "METHODS"]
+__all__ = ["Figure", "Bounds", "METHODS", "json_number"]
 
 #: How a figure was obtained. ``exact``: computed in closed form from exact data (eigenvalues);
 #: ``bound``: a certified upper bound of the sup (closed form or interval arithmetic);
@@ -16,7 +16,8 @@ __all__ = ["Figure", "Bounds", "METHODS"]
 METHODS = ("exact", "bound", "estimate")
 
 
-def _num(x):
+def json_number(x):
+    """A float for JSON: inf and -inf become the strings "inf" / "-inf" (JSON has none)."""
     if x is None:
         return None
     x = float(x)
@@ -79,18 +80,22 @@ class Figure:
 
     @property
     def gap(self) -> float | None:
-        """bound / estimate (>= 1 when both exist): how far the true sup may be from each."""
-        if self.bound is None or self.estimate is None or self.estimate <= 0:
+        """The ratio of the two ends (>= 1) when both exist: how far the truth may be from each.
+
+        For a sup it is bound / estimate; for delta (a certified *lower* bound beside an
+        estimate from above) it is estimate / bound."""
+        if self.bound is None or self.estimate is None or min(self.bound, self.estimate) <= 0:
             return None
-        return self.bound / self.estimate
+        return max(self.bound, self.estimate) / min(self.bound, self.estimate)
 
     def to_dict(self) -> dict:
         return {
-            "value": _num(self.value), "method": self.method, "estimate": _num(self.estimate),
-            "bound": _num(self.bound), "bound_method": self.bound_method,
-            "gap": _num(self.gap), "where": self.where,
+            "value": json_number(self.value), "method": self.method,
+            "estimate": json_number(self.estimate),
+            "bound": json_number(self.bound), "bound_method": self.bound_method,
+            "gap": json_number(self.gap), "where": self.where,
             "components": None if self.components is None else
-            [_num(v) for v in self.components],
+            [json_number(v) for v in self.components],
             "components_method": self.components_method,
             "dominant": self.dominant, "note": self.note,
         }
@@ -138,9 +143,9 @@ class Bounds:
     def to_dict(self) -> dict:
         d = {k: f.to_dict() for k, f in self.figures.items()}
         d["rho"] = {
-            "s": self.rho_s.tolist(), "value": [_num(v) for v in self.rho_curve],
-            "method": self.rho_method, "estimate": [_num(v) for v in self.rho_estimate],
-            "bound": None if self.rho_bound is None else [_num(v) for v in self.rho_bound],
+            "s": self.rho_s.tolist(), "value": [json_number(v) for v in self.rho_curve],
+            "method": self.rho_method, "estimate": [json_number(v) for v in self.rho_estimate],
+            "bound": None if self.rho_bound is None else [json_number(v) for v in self.rho_bound],
             "note": "rho(s) >= sup ||N_tilde|| / ||z|| over ||z|| <= s, made nondecreasing; "
                     "between grid points the value at the next point up is used",
         }
