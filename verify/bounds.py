@@ -374,7 +374,10 @@ def _zeta245(problem, settings, traj_sups):
         return Figure.combine(which, estimate=est.value,
                               bound=closed_form if certified else None,
                               bound_method=tag if certified else "",
-                              where={"trajectory": tname, "t": est.where["t"][0]},
+                              where={"trajectory": tname, "t": est.where["t"][0],
+                                     "p": est.where["p"],
+                                     "W_hat_norm": float(np.linalg.norm(est.where["W_hat"])),
+                                     "V_hat_norm": float(np.linalg.norm(est.where["V_hat"]))},
                               components_est=est.components,
                               components_bound=np.full(6, closed_form) if certified else None,
                               dominant=dom, note=note)
