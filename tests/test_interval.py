@@ -7,13 +7,8 @@ from fractions import Fraction
 import casadi as ca
 import numpy as np
 import pytest
-from auvsym.verify.interval import (
-    BBResult,
-    IntervalFunction,
-    enclose,
-    maximize_norm,
-    norm_upper,
-)
+from auvsym.verify.branch_and_bound import BBResult, enclose, maximize_norm, norm_upper
+from auvsym.verify.interval import IntervalFunction
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 

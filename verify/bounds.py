@@ -3,7 +3,8 @@
 For each figure: an *estimate* (sampling + local maximisation, :mod:`.sampling`: a lower bound
 of the sup) and, where one is available, a certified *bound* (closed forms through the weight
 radii and the logistic's derivative bounds, or interval arithmetic with branch and bound over
-time and trajectory parameters, :mod:`.interval`). See docs/check-gains.md for every figure.
+time and trajectory parameters, :mod:`.interval`, :mod:`.branch_and_bound`). See
+docs/check-gains.md for every figure.
 
 Domains (SPEC section 6): t in [0, T] and the trajectory parameters in their box, for every
 trajectory of the set; z = [e1; e2; r] in the ball ||z|| <= R_op; ||r_dot|| <= r_dot_max (an
@@ -94,10 +95,7 @@ def _certify(F, blocks, settings, split_names=("t", "p"), components=True):
     """Certified sup of ||F|| and per-component maxima by interval B&B, or (None, None, msg)."""
     if not settings.certify:
         return None, None, "not requested (--no-certify)"
-    try:
-        from . import interval as iv
-    except ImportError:  # pragma: no cover - the module ships with auvsym
-        return None, None, "interval arithmetic unavailable"
+    from . import branch_and_bound as bb
     los, his, split, k = [], [], [], 0
     for b in blocks:
         lo, hi = b.box()
@@ -114,19 +112,17 @@ def _certify(F, blocks, settings, split_names=("t", "p"), components=True):
     G = ca.Function("G", [x], [F(*args)])
     lo, hi = np.concatenate(los), np.concatenate(his)
     try:
-        res = iv.maximize_norm(G, lo, hi, split=split, max_boxes=settings.interval_boxes)
-        enc = iv.enclose(G, lo, hi)
+        res = bb.maximize_norm(G, lo, hi, split=split, max_boxes=settings.interval_boxes)
     except (NotImplementedError, ValueError) as exc:
         return None, None, f"interval arithmetic failed: {exc}"
-    comp = _component_bound(iv, G, lo, hi, split, settings) if components else None
+    comp = _component_bound(G, lo, hi, split) if components else None
     upper = float(res.upper)
     msg = (f"interval arithmetic, branch and bound over {', '.join(split_names)} "
            f"({res.boxes_evaluated} boxes{'' if res.converged else ', not converged'})")
-    del enc
     return upper, comp, msg
 
 
-def _component_bound(iv, G, lo, hi, split, settings, pieces: int = 64):
+def _component_bound(G, lo, hi, split, pieces: int = 64):
     """Per-component sup |G_i|, certified: one vectorised interval evaluation over ``pieces``
     sub-boxes that split the first split dimension (time) evenly and cover the whole box."""
     try:
@@ -138,7 +134,9 @@ def _component_bound(iv, G, lo, hi, split, settings, pieces: int = 64):
             edges = np.linspace(lo[d], hi[d], K + 1)
             edges[-1] = hi[d]
             los[d], his[d] = edges[:-1], edges[1:]
-        f = iv.IntervalFunction(G)
+        from .interval import IntervalFunction
+
+        f = IntervalFunction(G)
         olo, ohi = f.evaluate([los], [his])
         mag = np.maximum(np.abs(olo[0]), np.abs(ohi[0]))
         comp = np.max(mag, axis=1)
