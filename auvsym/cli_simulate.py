@@ -146,7 +146,9 @@ def _cmd_simulate(args) -> int:
         start = time.perf_counter()
         check, source = _load_check(args, problem)
         check_seconds = time.perf_counter() - start
-        table = validate.validate(result, series, check, check_source=source)
+        sc = problem.config.simulation
+        table = validate.validate(result, series, check, check_source=source,
+                                  e1_threshold=sc.e1_threshold, final_window=sc.final_window)
         table["check_seconds"] = check_seconds
         summary["theorem_checks"] = table
     outputs.write_outputs(out, result, series, summary)

@@ -229,10 +229,17 @@ class SimulationConfig(_Model):
     horizon: float | None = Field(None, gt=0, description="[s]; default: trajectory horizon")
     mode: Literal["continuous", "sampled"] = Field("continuous", description="controller mode")
     integrator: Literal["cvodes", "idas"] = Field("cvodes", description="SUNDIALS integrator")
+    method: Literal["adams", "bdf"] | None = Field(
+        None, description="CVODES method; default adams (functional iteration), retried with "
+        "bdf if adams fails")
     rtol: float = Field(1e-6, gt=0, description="relative tolerance")
     atol: float = Field(1e-8, gt=0, description="absolute tolerance")
     rate: float = Field(1000.0, gt=0, description="sampled mode: controller rate [Hz]")
     output_dt: float = Field(0.05, gt=0, description="output grid spacing [s]")
+    e1_threshold: float = Field(1e-3, gt=0, description="theorem check e1 -> 0: largest "
+                                "|e1_i| allowed over the final window [m, rad]")
+    final_window: float = Field(0.1, gt=0, le=1, description="theorem check e1 -> 0: the "
+                                "last fraction of the horizon examined")
 
 
 class Config(_Model):

@@ -61,7 +61,10 @@ simulation:
   horizon: 100.0
   mode: continuous
   integrator: cvodes
+  # method: adams or bdf; unset = adams (functional iteration), retried with bdf if it fails
   rtol: 1.0e-6
   atol: 1.0e-8
   rate: 1000.0                       # sampled mode [Hz]
   output_dt: 0.05
+  e1_threshold: 1.0e-3               # theorem check e1 -> 0 over the final window (docs/simulate.md)
+  final_window: 0.1                  # the last 10 % of the horizon

@@ -215,6 +215,7 @@ def simulate(problem, index: int = 0, *, mode: str | None = None,
     if integrator not in INTEGRATORS:
         raise ConfigError(f"simulate: unknown integrator `{integrator}`; expected "
                           f"{', '.join(INTEGRATORS)}")
+    method = _pick(method, sc.method)
     auto = method is None and integrator == "cvodes"
     method = _pick(method, "adams" if integrator == "cvodes" else "bdf")
     if integrator == "cvodes" and method not in METHODS:

@@ -111,3 +111,20 @@ def test_simulate_help_lists_the_flags(run_cli):
     for flag in ("--integrator", "--mode", "--rtol", "--atol", "--rate", "--horizon",
                  "--no-validate", "--svg", "--no-compile", "--out"):
         assert flag in proc.stdout
+
+
+def test_config_sets_the_method_and_the_e1_check(run_cli, tmp_path, paper_config_dict,
+                                                 write_config):
+    """simulation.method reaches the integrator; simulation.e1_threshold the theorem table."""
+    paper_config_dict["simulation"].update(method="bdf", e1_threshold=1e-9, final_window=0.5)
+    cfg = write_config(paper_config_dict)
+    out = tmp_path / "cfg"
+    check = tmp_path / "check.json"
+    check.write_text(json.dumps(None))
+    proc = run_cli("simulate", cfg, "--out", out, "--horizon", "2", "--check-json", check)
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["run"]["method"] == "bdf"
+    row = next(r for r in summary["theorem_checks"]["rows"] if r["check"].startswith("e1 -> 0"))
+    assert row["predicted"] == 1e-9 and row["holds"] is False
+    assert "t >= 1 s" in row["check"]
