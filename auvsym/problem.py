@@ -98,14 +98,12 @@ class Problem:
         (mu(0) = 0 since v(0) = 0 and e2 - e2(0) = 0).
         """
         traj = self.trajectories[index]
-        eta0 = np.asarray(self.config.initial_state.eta, float)
         nu0 = np.asarray(self.config.initial_state.nu, float)
-        kin.check_pitch(eta0, self.cos_min, "initial_state.eta")
         jet = np.asarray(traj.jet_function(0.0, traj.nominal_vector))
         es = self.error_system
-        e1 = jet[:, 0] - eta0
-        nu_d = kin.J_inv(eta0, self.cos_min) @ (self.gains["k1"] * e1 + jet[:, 1])
-        e2 = nu_d - nu0
+        e1 = jet[:, 0] - np.asarray(self.config.initial_state.eta, float)
+        e2 = self.e2_0(index)
+        nu_d = e2 + nu0
         x0 = self.initial_state(index)
         f = self.closed_loop_function(index)
         x_dot = np.asarray(f(0.0, x0, self.parameter_vector(index))[0]).ravel()
@@ -121,6 +119,7 @@ class Problem:
         traj = self.trajectories[index]
         eta0 = np.asarray(self.config.initial_state.eta, float)
         nu0 = np.asarray(self.config.initial_state.nu, float)
+        kin.check_pitch(eta0, self.cos_min, "initial_state.eta")
         jet = np.asarray(traj.jet_function(0.0, traj.nominal_vector))
         e1 = jet[:, 0] - eta0
         return kin.J_inv(eta0, self.cos_min) @ (self.gains["k1"] * e1 + jet[:, 1]) - nu0

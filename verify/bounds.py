@@ -24,7 +24,16 @@ from auvsym import network as nn
 from auvsym.controller import gain_vector
 
 from .figures import Bounds, Figure
-from .sampling import Block, Domain, estimate_sup
+from .sampling import (
+    Block,
+    Domain,
+    _split,
+    estimate_sup,
+    evaluate_samples,
+    local_max,
+    local_problem,
+    sample_domain,
+)
 
 __all__ = ["estimate_bounds", "BoundSettings"]
 
@@ -206,8 +215,6 @@ def _jbar(problem, settings):
         FJi = b.fn("Ji", [e1], ca.vec(kin.J_inv_function()(eta)))
         # estimate: exact 2-norms at samples (not the Frobenius norms the bound uses)
         rng = np.random.default_rng(settings.seed + 11 + ti)
-        from .sampling import sample_domain
-
         cols = sample_domain(Domain(tuple(blocks)), min(settings.samples, 20000), rng)
         n = cols[0].shape[1]
         Jv = np.asarray(FJ.map(n)(*cols)).T.reshape(n, 6, 6, order="F")
@@ -404,8 +411,6 @@ def _rho(problem, settings, gains):
     [0, R_op] (so the small balls are populated too), and the sample with ||z|| <= s_j
     count for rho(s_j); then local maximisation inside each ball from its best samples.
     """
-    from .sampling import _split, evaluate_samples, local_max, local_problem, sample_domain
-
     R = problem.config.region.R_op
     es = problem.error_system
     c = problem.controller

@@ -102,8 +102,6 @@ def best_split(k1_min: float, alpha: float, beta2: float, jbar: float) -> tuple[
 
 def initial_y(problem, bounds, beta_min: float, alpha_q: float, index: int = 0) -> dict:
     """||y(0)||, y = [z; sqrt(P); sqrt(Q)] (36), with P(0) (37) and a bound on Q(0) (38)."""
-    import casadi as ca
-
     from auvsym.controller import gain_vector
 
     ie = problem.initial_errors(index)
@@ -125,7 +123,6 @@ def initial_y(problem, bounds, beta_min: float, alpha_q: float, index: int = 0) 
     Q0 = alpha_q / 2 * (Wt**2 / lmin1 + Vt**2 / lmin2)
     z0 = ie["z_norm"]
     y0 = math.sqrt(z0**2 + max(P0, 0.0) + Q0)
-    del ca
     return {"z0_norm": z0, "P0": float(P0), "Q0_bound": float(Q0), "y0_norm": y0,
             "P0_negative": bool(P0 < 0),
             "note": "Q(0) bounded with ||W~||_F <= sqrt(W_B) + ||W_hat(0)||_F, "
