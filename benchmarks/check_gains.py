@@ -3,7 +3,10 @@ sampling rate of the zeta estimators, compiled against CasADi's virtual machine 
 
     .venv/bin/python benchmarks/check_gains.py [--samples N] [--config PATH]
 
-Prints a table; asserts nothing (the goals are in docs/performance.md).
+Rows: a cold run as before issue 13 (every source at -O2 with semantic interposition, through
+``AUVSYM_CFLAGS``, into its own empty cache: the baseline of "vs before"), a cold run with the
+default flags (empty cache), a warm run (the same cache), the virtual machine. Prints a table;
+asserts nothing (the goals are in docs/performance.md).
 """
 
 from __future__ import annotations
@@ -22,9 +25,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _cli(config, cache, extra=()):
+def _cli(config, cache, extra=(), env_extra=None):
     exe = Path(sys.executable).parent / "auvsym"
-    env = {**os.environ, "AUVSYM_CACHE": str(cache)}
+    env = {**os.environ, "AUVSYM_CACHE": str(cache), **(env_extra or {})}
     t0 = time.perf_counter()
     res = subprocess.run([str(exe), "check-gains", str(config), *extra], env=env,
                          capture_output=True, text=True)
@@ -75,19 +78,26 @@ def main():
     ap.add_argument("--samples", type=int, default=200_000, help="samples for the rate test")
     args = ap.parse_args()
     cache = Path(tempfile.mkdtemp(prefix="auvsym-bench-"))
+    before = Path(tempfile.mkdtemp(prefix="auvsym-bench-before-"))
     try:
+        # the baseline: every source at -O2, as before issue 13 (AUVSYM_CFLAGS always wins)
+        cold_before = _cli(args.config, before,
+                           env_extra={"AUVSYM_CFLAGS": "-O2 -fsemantic-interposition"})
         cold = _cli(args.config, cache)
         warm = _cli(args.config, cache)
         vm = _cli(args.config, cache, ["--no-compile"])
         rates = _sampling_rate(args.config, args.samples)
     finally:
         shutil.rmtree(cache, ignore_errors=True)
+        shutil.rmtree(before, ignore_errors=True)
     print(f"check-gains on {Path(args.config).name}, default settings "
-          f"({os.cpu_count()} cores)")
-    print(f"{'run':<34}{'wall [s]':>10}{'vs warm':>10}")
-    for label, v in (("cold (empty compile cache)", cold), ("warm (cache filled)", warm),
+          f"({os.cpu_count()} cores, load {os.getloadavg()[0]:.2f} at the end)")
+    print(f"{'run':<40}{'wall [s]':>10}{'vs warm':>10}{'vs before':>11}")
+    for label, v in (("cold, as before (every source -O2)", cold_before),
+                     ("cold (empty compile cache)", cold), ("warm (cache filled)", warm),
                      ("virtual machine (--no-compile)", vm)):
-        print(f"{label:<34}{v:>10.2f}{v / warm:>10.2f}")
+        print(f"{label:<40}{v:>10.2f}{v / warm:>10.2f}{v / cold_before:>11.2f}")
+    print(f"goal: cold <= 10 s: {'met' if cold <= 10 else 'not met'} ({cold:.1f} s)")
     print()
     print(f"{'sampling rate [samples/s]':<34}{'compiled':>12}{'VM':>12}{'ratio':>8}")
     for label, r in rates.items():

@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 import re
 import time
+import warnings
 from dataclasses import dataclass, field
 from typing import Any, cast
 
@@ -35,7 +36,8 @@ from auvsym.sim.outputs import time_series
 from auvsym._casadi import compile_cache as codegen
 from auvsym.errors import ConfigError
 
-__all__ = ["METHODS", "INTEGRATORS", "MODES", "SimResult", "simulate"]
+__all__ = ["METHODS", "INTEGRATORS", "IDAS_OPTIONS", "MODES", "IntegratorWarning", "SimResult",
+           "simulate", "idas_report"]
 
 #: CVODES linear multistep methods by name -> casadi options.
 METHODS = {
@@ -44,8 +46,20 @@ METHODS = {
 }
 #: SUNDIALS integrators of the continuous mode.
 INTEGRATORS = ("cvodes", "idas")
+#: IDAS options. ``calc_ic``: IDAS corrects z(0) (guess 0) to a consistent initial value.
+#: ``suppress_algebraic``: the algebraic z = nu_dot is left out of the local error test (the
+#: usual choice for an index-1 DAE): z is a function of the state, kinked wherever the sign
+#: term of (20) switches, and judging it made IDAS reject 77 % of its steps (paper's 100 s,
+#: rtol 1e-6: 11,155 steps, 8,620 error-test failures, 17,954 Jacobian setups, 51 s); without
+#: it, 3,314 steps, 704 failures, 1,820 setups, 5.9 s (same load; benchmarks/idas.py). The
+#: differential variables are still controlled to rtol, atol.
+IDAS_OPTIONS = {"calc_ic": True, "suppress_algebraic": True}
 #: Simulation modes.
 MODES = ("continuous", "sampled")
+
+
+class IntegratorWarning(UserWarning):
+    """A run that succeeded but spent its time on a method unsuited to it (the statistics)."""
 
 #: Output intervals per integrator call (segment), the unit of partial results.
 SEGMENT_SECONDS = 10.0
@@ -146,7 +160,7 @@ class SimResult:
         }
 
 
-class _BufferedCall:
+class BufferedCall:
     """Call a casadi Function on preallocated numpy arrays (``Function.buffer``).
 
     Converting a (149, 200) DM result to numpy costs about 1 ms, as much as integrating the
@@ -170,7 +184,7 @@ class _BufferedCall:
 
     def __call__(self, **args) -> dict:
         for name, value in args.items():
-            self.ins[name][:] = np.ravel(value)
+            self.ins[name][:] = np.ravel(value, order="F")  # CasADi is column-major
         self._trigger()
         return self.outs
 
@@ -210,7 +224,7 @@ def simulate(problem, index: int = 0, *, mode: str | None = None,
              rtol: float | None = None, atol: float | None = None, rate: float | None = None,
              horizon: float | None = None, output_dt: float | None = None,
              compile: bool = True, substeps: int = 1, max_num_steps: int = 100000,
-             segment: float = SEGMENT_SECONDS) -> SimResult:
+             segment: float = SEGMENT_SECONDS, idas_options: dict | None = None) -> SimResult:
     """Simulate trajectory ``index`` of ``problem`` (docs/formulation.md section 8 for the paper's
     case).
 
@@ -239,6 +253,9 @@ def simulate(problem, index: int = 0, *, mode: str | None = None,
         SUNDIALS steps allowed per output interval.
     segment : float, optional
         Seconds of simulated time per integrator call.
+    idas_options : dict, optional
+        IDAS only: casadi options over :data:`IDAS_OPTIONS` (e.g. ``{"suppress_algebraic":
+        False}`` to put z back into the error test, as before issue 13).
 
     Returns
     -------
@@ -274,7 +291,7 @@ def simulate(problem, index: int = 0, *, mode: str | None = None,
     cl = ClosedLoop(problem, index)
     if mode == "continuous":
         res = _continuous(cl, integrator, method, rtol, atol, horizon, output_dt, compile,
-                          max_num_steps, segment)
+                          max_num_steps, segment, idas_options)
         if auto and not res.success:
             # Adams with functional iteration fails on stiff loops: BDF + Newton is the remedy
             alt = _continuous(cl, integrator, "bdf", rtol, atol, horizon, output_dt, compile,
@@ -290,7 +307,7 @@ def simulate(problem, index: int = 0, *, mode: str | None = None,
 
 # ---------------------------------------------------------------------- continuous
 def _continuous(cl: ClosedLoop, integrator, method, rtol, atol, horizon, output_dt, compile,
-                max_num_steps, segment) -> SimResult:
+                max_num_steps, segment, idas_options=None) -> SimResult:
     t_build = time.perf_counter()
     n_out = max(1, int(round(horizon / output_dt)))
     dt = horizon / n_out
@@ -302,21 +319,21 @@ def _continuous(cl: ClosedLoop, integrator, method, rtol, atol, horizon, output_
     if integrator == "cvodes":
         f = cl.ode
         lib = codegen.compile_functions([f, f.forward(1)], "auvsym_cl_ode", compile=compile,
-                                        load_names=["cl_ode"])
+                                        load_names=["cl_ode"], hot=True)
         dae = {"t": T, "x": X, "p": ca.vertcat(P, T0), "ode": lib["cl_ode"](T + T0, X, P)}
         opts: dict[str, Any] = dict(METHODS[method])
     else:
         f = cl.dae
         lib = codegen.compile_functions([f, f.forward(1)], "auvsym_cl_dae", compile=compile,
-                                        load_names=["cl_dae"])
+                                        load_names=["cl_dae"], hot=True)
         Z = ca.MX.sym("z", 6)
         ode, alg = lib["cl_dae"](T + T0, X, Z, P)
         dae = {"t": T, "x": X, "z": Z, "p": ca.vertcat(P, T0), "ode": ode, "alg": alg}
-        opts = {"calc_ic": True}
+        opts = {**IDAS_OPTIONS, **(idas_options or {})}
     opts.update({"reltol": rtol, "abstol": atol, "max_num_steps": int(max_num_steps)})
     grid = dt * np.arange(1, k_seg + 1)
     F = ca.integrator("closed_loop", integrator, dae, 0.0, grid, opts)
-    call = _BufferedCall(F)
+    call = BufferedCall(F)
     build_seconds = time.perf_counter() - t_build
 
     ts = [0.0]
@@ -360,6 +377,10 @@ def _continuous(cl: ClosedLoop, integrator, method, rtol, atol, horizon, output_
         if integrator == "idas":
             z_guess = res["zf"].reshape(k_seg, 6)[take - 1].copy()
     integrate_seconds = time.perf_counter() - start
+    if integrator == "idas":
+        note = idas_report(stats, integrate_seconds)
+        if note:
+            warnings.warn(note, IntegratorWarning, stacklevel=3)
     return SimResult(
         t=np.asarray(ts), x=np.asarray(xs), success=success, message=message,
         mode="continuous", integrator=integrator, method=method, compiled=lib.compiled,
@@ -367,6 +388,24 @@ def _continuous(cl: ClosedLoop, integrator, method, rtol, atol, horizon, output_
                                   "max_num_steps": int(max_num_steps)},
         stats=stats, build_seconds=build_seconds, integrate_seconds=integrate_seconds,
         t_fail=t_fail, library=_lib_dict(lib), closed_loop=cl)
+
+
+def idas_report(stats: dict, seconds: float) -> str:
+    """One line on an IDAS run that spent much of its effort on rejected steps or Jacobians
+    (error-test failures above 10 % of the steps, or Jacobian setups above 25 %), else "".
+
+    IDAS is BDF + Newton only: every setup is a dense Jacobian of the whole loop (from the
+    forward derivative) and its LU factorisation, where CVODES Adams needs none; the sign term
+    of (20) forces step-size cuts. The run stays the M-never-inverted cross-check of CVODES."""
+    steps = int(stats.get("nsteps", 0))
+    fails = int(stats.get("netfails", 0))
+    setups = int(stats.get("nlinsetups", 0))
+    if steps <= 0 or (fails <= 0.1 * steps and setups <= 0.25 * steps):
+        return ""
+    return (f"IDAS took {steps} steps with {fails} error-test failures and {setups} Jacobian "
+            f"setups ({seconds:.2f} s): BDF + Newton on this loop is a cross-check, not a fast "
+            f"path; --integrator cvodes (Adams, no Jacobian) integrates the same loop much "
+            f"faster")
 
 
 def _lib_dict(lib: codegen.CompiledFunctions) -> dict:
@@ -391,8 +430,8 @@ def _sampled(cl: ClosedLoop, rate, horizon, output_dt, compile, substeps, segmen
     chunk = step.fold(per_out)
     seg = chunk.mapaccum("cl_seg", k_seg)
     seg = ca.Function("cl_seg", seg.mx_in(), seg.call(seg.mx_in()), ["xk"], ["xk_out"])
-    lib = codegen.compile_functions([seg], "auvsym_cl_sampled", compile=compile)
-    call = _BufferedCall(lib["cl_seg"])
+    lib = codegen.compile_functions([seg], "auvsym_cl_sampled", compile=compile, hot=True)
+    call = BufferedCall(lib["cl_seg"])
     build_seconds = time.perf_counter() - t_build
 
     xk = np.r_[cl.x0, 0.0, cl.p]

@@ -138,3 +138,61 @@ def test_compiler_failure_is_a_codegen_error(cache):
 def test_name_must_be_an_identifier():
     with pytest.raises(CodegenError, match="C identifier"):
         codegen.generate([_fn()], "not a name")
+
+
+def test_flags_for_lowers_the_optimisation_of_large_sources_only(monkeypatch):
+    monkeypatch.delenv("AUVSYM_CFLAGS", raising=False)
+    small = "x" * (codegen.LARGE_SOURCE - 1)
+    assert codegen.flags_for(small) == ["-O2"]
+    assert codegen.flags_for(small + "x") == ["-O0"]
+    assert codegen.flags_for(small + "x", hot=True) == ["-O2"], "hot code keeps -O2"
+    monkeypatch.setenv("AUVSYM_CFLAGS", "-O3 -g")
+    assert codegen.flags_for(small + "x") == ["-O3", "-g"], "AUVSYM_CFLAGS always wins"
+
+
+@needs_cc
+def test_build_uses_the_size_policy_and_pic_flags(cache, monkeypatch):
+    monkeypatch.delenv("AUVSYM_CFLAGS", raising=False)
+    monkeypatch.setattr(codegen, "LARGE_SOURCE", 10)  # every source is "large" now
+    built = codegen.build(codegen.generate([_fn()], "tiny"))
+    assert built.manifest["flags"] == ["-O0"]
+    cmd = built.manifest["command"]
+    assert "-fPIC" in cmd and "-shared" in cmd
+    # the probe's answer is the compiler's: it accepts the flag iff a compile with it succeeds
+    cc = codegen.find_compiler()
+    probe = subprocess.run([cc, "-fno-semantic-interposition", "-x", "c", "-c", "-o",
+                            "/dev/null", "-"], input="int f(void) { return 0; }\n",
+                           capture_output=True, text=True)
+    assert ("-fno-semantic-interposition" in cmd) == (probe.returncode == 0)
+    x = np.array([0.3, -1.2, 2.0])
+    f = codegen.load(built)["tiny"]
+    assert float(f(x)) == pytest.approx(float(_fn()(x)), rel=1e-14)
+
+
+@needs_cc
+def test_compile_many_builds_each_library_and_keeps_the_order(cache):
+    fs = [_fn("sin", "many_a"), _fn("cos", "many_b")]
+    out = codegen.compile_many([([fs[0]], "many_a"), ([fs[1]], "many_b", ["many_b"])])
+    assert [list(c.functions) for c in out] == [["many_a"], ["many_b"]]
+    assert all(c.compiled and c.library.rebuilt for c in out)
+    x = np.array([0.3, -1.2, 2.0])
+    for c, f in zip(out, fs, strict=True):
+        assert float(c[f.name()](x)) == pytest.approx(float(f(x)), rel=1e-14)
+    again = codegen.compile_many([([fs[0]], "many_a"), ([fs[1]], "many_b")])
+    assert not any(c.library.rebuilt for c in again), "a second batch hits the cache"
+    assert [c.library.path for c in again] == [c.library.path for c in out]
+
+
+@needs_cc
+def test_compile_many_raises_the_compiler_failure(cache):
+    with pytest.raises(CodegenError, match="failed with status"):
+        codegen.compile_many([([_fn()], "tiny")], flags=["-no-such-flag-xyz"])
+
+
+def test_compile_many_without_compiler_gives_the_vm(cache, monkeypatch):
+    monkeypatch.setenv("AUVSYM_CC", "/nonexistent/cc")
+    monkeypatch.setattr(codegen, "_warned_no_compiler", False)
+    f = _fn()
+    with pytest.warns(codegen.CompilerWarning, match="no C compiler"):
+        out = codegen.compile_many([([f], "tiny")])
+    assert not out[0].compiled and out[0]["tiny"] is f

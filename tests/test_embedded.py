@@ -702,3 +702,153 @@ def _compile_probe(tmp_path, folder, prefix: str, lines: list[str]):
     subprocess.run([CC, *embedded.CFLAGS.split(), "-I", str(folder), str(probe), "-o",
                     str(exe)], check=True, capture_output=True, text=True)
     return exe
+
+
+# ----------------------------------------------------------------------------- step kernels
+def test_head_function_is_the_step_around_the_network(problem):
+    """The CasADi head of the `loops` kernel, fed the network output, gives the step's tau, e1,
+    e2 and v_next (the NN and the weight updates are the C loops)."""
+    from auvsym.control import network as nn
+
+    rate = 500.0
+    head = embedded.head_function(problem, rate)
+    assert head.name_in() == ["eta", "nu", "eta_d", "eta_d_dot", "f_d_hat", "v", "e2_0", "k1",
+                              "ks", "alpha", "beta"]
+    assert head.name_out() == ["tau", "e1", "e2", "v_next"]
+    ctrl = problem.controller
+    rng = np.random.default_rng(3)
+    eta = np.array([0.1, 1.9, 0.05, 0.02, -0.03, 0.2])
+    nu = rng.normal(0, 0.1, 6)
+    jet = np.asarray(problem.trajectories[0].jet_function(3.0, []))
+    W, V, v = rng.normal(0, 1, (6, 6)), rng.normal(0, 0.1, (19, 5)), rng.normal(0, 1, 6)
+    x_c = ctrl.pack_state(W, V, v)
+    e2_0 = problem.e2_0(0)
+    p_c = ctrl.param_layout.pack(problem.gains, e2_0=e2_0)
+    tau, x_next, e1, e2 = (np.asarray(a).ravel() for a in ctrl.step(1 / rate)(
+        eta, nu, jet, x_c, p_c))
+    fd = np.asarray(ca.Function("fd", [], [nn.fd_hat(ca.DM(W), ca.DM(V),
+                                                     nn.gamma_d(ca.DM(jet)))])()["o0"]).ravel()
+    got = [np.asarray(a).ravel() for a in head(eta, nu, jet[:, 0], jet[:, 1], fd, v, e2_0,
+                                                *[problem.gains[n] for n in GAINS.names])]
+    np.testing.assert_allclose(got[0], tau, rtol=1e-14, atol=0)
+    np.testing.assert_array_equal(got[1], e1)
+    np.testing.assert_array_equal(got[2], e2)
+    np.testing.assert_array_equal(got[3], ctrl.state_layout.get(x_next, "v"))
+
+
+def test_kernel_choice_follows_the_adaptation_gains(paper_config_dict, tmp_path, problem):
+    assert embedded.loops_apply(problem.controller)
+    d = copy.deepcopy(paper_config_dict)
+    d["network"]["Gamma1"] = np.diag([2000.0, 1000, 1000, 1000, 1000, 1000]).tolist()
+    aniso = auvsym.build_problem(auvsym.config.from_dict(d, base_dir=PAPER_CONFIG.parent))
+    assert not embedded.loops_apply(aniso.controller)
+    res = embedded.export(aniso, tmp_path / "a", vectors_horizon=0.01)
+    assert res.vectors["kernel"] == "casadi"
+    assert "_head_gen" not in (tmp_path / "a" / "auvsym_ctrl_gen.c").read_text()
+    with pytest.raises(ConfigError, match="isotropic"):
+        embedded.export(aniso, tmp_path / "b", vectors_horizon=0.01, kernel="loops")
+    with pytest.raises(ConfigError, match="kernel"):
+        embedded.export(problem, tmp_path / "c", vectors_horizon=0.01, kernel="fast")
+
+
+@needs_cc
+def test_casadi_kernel_folder_matches_python(problem, tmp_path):
+    res = embedded.export(problem, tmp_path, vectors_horizon=0.5, kernel="casadi")
+    assert res.vectors["kernel"] == "casadi"
+    _, err = _make_ok(tmp_path, "test")
+    assert all(e[0] <= 1e-12 for e in err.values()), err
+
+
+def _edge_states(problem, real="double"):
+    """Controller states the replay never reaches: both weight estimates outside their balls
+    (the radial projection acts), W_hat so large that ||W_hat||_F^2 overflows in ``real``, a
+    NaN."""
+    ctrl = problem.controller
+    rng = np.random.default_rng(7)
+    W = rng.normal(0, 1, ctrl.W_shape)
+    V = rng.normal(0, 1, ctrl.V_shape)
+    W *= 3 * np.sqrt(ctrl.W_B) / np.linalg.norm(W)
+    V *= 3 * np.sqrt(ctrl.V_B) / np.linalg.norm(V)
+    v = rng.normal(0, 1, 6)
+    huge = np.full(ctrl.W_shape, 1e160 if real == "double" else 1e25)
+    nan = W.copy()
+    nan[2, 3] = np.nan
+    return {"outside": ctrl.pack_state(W, V, v), "overflow": ctrl.pack_state(huge, V * 0.1, v),
+            "nan": ctrl.pack_state(nan, V, v)}
+
+
+@needs_cc
+@pytest.mark.parametrize("real", ["double", "float"])
+def test_both_kernels_step_edge_states_like_python(problem, tmp_path, real):
+    """One step from each edge state, both kernels, against the Python step (the reference):
+    status, tau and the next state (which the API must leave unchanged on an error)."""
+    rate = 1000.0
+    f = problem.controller.step(1 / rate)
+    eta = np.array([0.1, 1.9, 0.05, 0.02, -0.03, 0.2])
+    nu = np.array([0.05, -0.02, 0.01, 0.0, 0.01, -0.03])
+    jet = np.asarray(problem.trajectories[0].jet_function(3.0, []))
+    states = _edge_states(problem, real)
+    fmt = "%.9g" if real == "float" else "%.17g"
+    lines = ["static auvsym_ctrl_state st; static auvsym_ctrl_params par; "
+             "static auvsym_ctrl_work wk; auvsym_ctrl_input in; auvsym_ctrl_output out; "
+             "int i, s, before;"]
+    inputs = {"eta": eta, "nu": nu, "eta_d": jet[:, 0], "eta_d_dot": jet[:, 1],
+              "eta_d_ddot": jet[:, 2], "eta_d_dddot": jet[:, 3]}
+    for name, val in inputs.items():
+        lines += [f"in.{name}[{i}] = {float(x)!r};" for i, x in enumerate(val)]
+    lines.append("auvsym_ctrl_params_default(&par);")
+    for name, x_c in states.items():
+        lines += ["auvsym_ctrl_state_reset(&st);", "auvsym_ctrl_init(&st, &par, &in, &wk);"]
+        lines += [f"st.x_c[st.active][{i}] = {'NAN' if np.isnan(x) else repr(float(x))};"
+                  for i, x in enumerate(x_c)]
+        lines += ["before = st.active;", "s = auvsym_ctrl_step(&st, &par, &in, &out, &wk);",
+                  f'printf("{name} %d %d\\n", s, st.active != before);',
+                  f'for (i = 0; i < 6; ++i) printf("{fmt} ", (double)out.tau[i]);',
+                  'printf("\\n");',
+                  f'for (i = 0; i < AUVSYM_CTRL_N_STATE; ++i) printf("{fmt} ", '
+                  '(double)auvsym_ctrl_state_x_c(&st)[i]);', 'printf("\\n");']
+    results = {}
+    for kernel in ("loops", "casadi"):
+        folder = tmp_path / kernel
+        embedded.export(problem, folder, real=real, rate=rate, vectors_horizon=0.01,
+                        kernel=kernel)
+        probe, exe = folder / "probe.c", folder / "probe"
+        probe.write_text("#include <math.h>\n#include <stdio.h>\n#include \"auvsym_ctrl.h\"\n"
+                         "int main(void)\n{\n    " + "\n    ".join(lines) + "\n    return 0;\n}\n")
+        subprocess.run([CC, *embedded.CFLAGS.split(), "-I", str(folder), str(probe),
+                        str(folder / "auvsym_ctrl.c"), str(folder / "auvsym_ctrl_gen.c"), "-lm",
+                        "-o", str(exe)], check=True, capture_output=True, text=True)
+        out = subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout
+        rows = out.splitlines()
+        for k in range(0, len(rows), 3):
+            name, status, flipped = rows[k].split()
+            results[kernel, name] = (int(status), int(flipped),
+                                     np.array(rows[k + 1].split(), float),
+                                     np.array(rows[k + 2].split(), float))
+    tol = 1e-13 if real == "double" else 1e-5
+    p_c = problem.controller.param_layout.pack(problem.gains, e2_0=np.asarray(
+        embedded.c_functions(problem, rate)[1](eta, nu, jet[:, 0], jet[:, 1],
+                                               problem.gains["k1"])).ravel())
+    for kernel in ("loops", "casadi"):
+        for name, x_c in states.items():
+            status, flipped, tau, x_next = results[kernel, name]
+            want = [np.asarray(a).ravel() for a in f(eta, nu, jet, x_c, p_c)]
+            if name == "nan":
+                assert status == -5 and not flipped, (kernel, status)  # _ERR_NUMERIC
+                np.testing.assert_array_equal(np.isnan(x_next), np.isnan(x_c))
+                continue
+            assert status == 0 and flipped, (kernel, name, status)
+            if name == "overflow" and real == "float":
+                continue  # the square overflows in float only: compared between kernels below
+            scale = np.abs(want[1]).max()
+            assert np.abs(x_next - want[1]).max() <= tol * scale, (kernel, name)
+            assert np.abs(tau - want[0]).max() <= tol * np.abs(want[0]).max(), (kernel, name)
+    W = problem.controller.state_layout
+    lo = results["loops", "outside"][3]
+    assert np.sum(W.get(lo, "W_hat") ** 2) == pytest.approx(problem.controller.W_B, rel=1e-5)
+    assert np.sum(W.get(lo, "V_hat") ** 2) == pytest.approx(problem.controller.V_B, rel=1e-5)
+    if real == "float":  # ||W_hat||^2 is inf: sqrt(W_B / inf) = 0 scales W_hat to 0, as CasADi's
+        for kernel in ("loops", "casadi"):
+            assert not np.any(W.get(results[kernel, "overflow"][3], "W_hat")), kernel
+        np.testing.assert_array_equal(results["loops", "overflow"][3],
+                                      results["casadi", "overflow"][3])

@@ -122,3 +122,72 @@ def test_bad_options_are_config_errors(problem):
         simulate(problem, rtol=-1.0)
     with pytest.raises(ConfigError, match="idas"):
         simulate(problem, integrator="idas", method="adams")
+
+
+def test_idas_report_names_the_wasted_effort():
+    from auvsym.sim.integrate import idas_report
+
+    line = idas_report({"nsteps": 3228, "netfails": 723, "nlinsetups": 1753}, 8.3)
+    assert "3228 steps" in line and "723 error-test failures" in line
+    assert "1753 Jacobian setups" in line and "cvodes" in line
+    assert idas_report({"nsteps": 100, "netfails": 10, "nlinsetups": 25}, 0.1) == ""
+    assert idas_report({"nsteps": 100, "netfails": 11, "nlinsetups": 0}, 0.1) != ""
+    assert idas_report({"nsteps": 100, "netfails": 0, "nlinsetups": 26}, 0.1) != ""
+    assert idas_report({}, 0.0) == ""
+
+
+@pytest.mark.needs_cc
+def test_idas_runs_warn_exactly_when_the_statistics_say_so(problem):
+    import warnings
+
+    from auvsym.sim.integrate import IDAS_OPTIONS, IntegratorWarning, idas_report
+
+    assert IDAS_OPTIONS["suppress_algebraic"] and IDAS_OPTIONS["calc_ic"]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        res = simulate(problem, horizon=5.0, integrator="idas")
+    ours = [w for w in caught if issubclass(w.category, IntegratorWarning)]
+    want = idas_report(res.stats, res.integrate_seconds)
+    assert res.success and res.stats["nsteps"] > 0
+    assert len(ours) == (1 if want else 0)
+    if ours:
+        assert f"{res.stats['nsteps']} steps" in str(ours[0].message)
+
+
+def test_shared_sinusoids_rewrite_keeps_the_values(problem):
+    """The sampled step's sinusoids of t, rebuilt over one sin / cos per frequency, against the
+    same graph without the rewrite (the independent evaluation) at random points."""
+    import casadi as ca
+
+    from auvsym.closed_loop import _shared_sinusoids
+
+    cl = ClosedLoop(problem, 0)
+    t, x, p = cl.symbols()
+    eta, nu, x_c, _, p_c = cl.split(x, p)
+    tau, x_c_next, _, _ = problem.controller.step(1e-3)(eta, nu, cl.jet(t, p), x_c, p_c)
+    plant = problem.plant.rk4_step(t, cl.state_layout.get(x, "plant"), tau, 1e-3)
+    raw = ca.Function("raw", [x, t, p], [ca.vertcat(plant, x_c_next), tau])
+    new = _shared_sinusoids(raw, 1)
+
+    def count(f, op):
+        return sum(f.instruction_id(k) == op for k in range(f.n_instructions()))
+
+    assert count(new, ca.OP_TAN) == 0 < count(raw, ca.OP_TAN)
+    assert count(new, ca.OP_SIN) < count(raw, ca.OP_SIN) - 15
+    rng = np.random.default_rng(5)
+    for tt in (0.0, 0.37, 12.5, 99.999):
+        xx = cl.x0 + rng.normal(0, 0.05, cl.n_x)
+        for a, b in zip(new(xx, tt, cl.p), raw(xx, tt, cl.p), strict=True):
+            a, b = np.asarray(a), np.asarray(b)
+            assert np.abs(a - b).max() <= 1e-14 * np.abs(b).max()
+    # sin(w t + o) with several offsets of one frequency, and cos, against numpy
+    s = ca.SX.sym("s")
+    y = ca.SX.sym("y")
+    g = ca.Function("g", [y, s], [ca.vertcat(ca.sin(3 * (s + 0.25) + 1), ca.cos(3 * s - 2) * y,
+                                             ca.sin(3 * s), ca.tan(y), ca.sin(s * y))])
+    h = _shared_sinusoids(g, 1)
+    assert count(h, ca.OP_SIN) + count(h, ca.OP_COS) == 5  # sin, cos of 3 s + 1.75; of y; sin(s y)
+    for sv in (0.0, 1.7, 40.0):
+        want = [np.sin(3 * (sv + 0.25) + 1), np.cos(3 * sv - 2) * 0.3, np.sin(3 * sv),
+                np.tan(0.3), np.sin(sv * 0.3)]
+        np.testing.assert_allclose(np.asarray(h(0.3, sv)).ravel(), want, rtol=1e-13, atol=1e-14)

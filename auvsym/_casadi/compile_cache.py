@@ -18,7 +18,11 @@ process.
 
 Environment: ``AUVSYM_CACHE`` (cache directory, default ``~/.cache/auvsym``), ``AUVSYM_CC``
 (compiler; default ``$CC``, else ``cc``, ``gcc`` or ``clang`` on ``PATH``; a value that is not
-an executable means "no compiler"), ``AUVSYM_CFLAGS`` (default ``-O2``).
+an executable means "no compiler"), ``AUVSYM_CFLAGS`` (default: :func:`flags_for` the source,
+``-O2``, or ``-O0`` for a source of :data:`LARGE_SOURCE` characters or more).
+
+:func:`compile_many` builds several libraries at once (one compiler process per core), for a
+caller that knows its Functions in advance.
 
 The embedded C export (``auvsym codegen``) uses only :func:`find_compiler` from this module:
 it generates a self-contained controller with ``casadi_int = int``, which ``casadi.external``
@@ -52,14 +56,23 @@ __all__ = [
     "cache_dir",
     "find_compiler",
     "default_flags",
+    "flags_for",
+    "LARGE_SOURCE",
     "generate",
     "build",
     "load",
     "compile_functions",
+    "compile_many",
 ]
 
 #: Bumped when the layout of the cache or the build command changes.
-CACHE_FORMAT = 1
+CACHE_FORMAT = 2
+#: Characters of generated C from which the default optimisation is ``-O0``: gcc's time on
+#: CasADi's straight-line code grows faster than its size at -O1 and -O2 (a 460 KB objective
+#: of check-gains: 1.4 s at -O0, 7.4 s at -O1, 9.3 s at -O2 on this machine), while such a
+#: function runs about as fast at -O0 (measured 38 us against 72 us per call: it is bound by
+#: loads and stores of its intermediates either way). Below it, ``-O2``.
+LARGE_SOURCE = 256_000
 
 _LIB_SUFFIX = ".dylib" if sys.platform == "darwin" else ".so"
 
@@ -102,6 +115,40 @@ def default_flags() -> list[str]:
     """Optimisation flags: ``$AUVSYM_CFLAGS`` split like a shell would, else ``["-O2"]``."""
     env = os.environ.get("AUVSYM_CFLAGS")
     return shlex.split(env) if env is not None else ["-O2"]
+
+
+def flags_for(source: str, hot: bool = False) -> list[str]:
+    """The flags a source is built with by default: ``$AUVSYM_CFLAGS`` when set (it always
+    wins), else ``-O2``, or ``-O0`` from :data:`LARGE_SOURCE` characters on unless ``hot`` (code
+    whose speed matters more than its compile time: the simulator's right-hand sides and
+    sampled loop ask for it)."""
+    if os.environ.get("AUVSYM_CFLAGS") is not None:
+        return default_flags()
+    return ["-O0"] if len(source) >= LARGE_SOURCE and not hot else ["-O2"]
+
+
+_probed: dict[str, list[str]] = {}
+
+
+def _pic_flags(cc: str) -> list[str]:
+    """Flags of every shared-library build: ``-fPIC``, and ``-fno-semantic-interposition``
+    when the compiler takes it (gcc >= 5, clang >= 11). Without it gcc may not inline the
+    helpers CasADi defines with external linkage (``casadi_sq``, ``casadi_sign``): each call
+    goes through the PLT (measured: 20 % of the sampled-data loop's time)."""
+    hit = _probed.get(cc)
+    if hit is None:
+        extra = "-fno-semantic-interposition"
+        with tempfile.TemporaryDirectory(prefix="auvsym-probe-") as tmp:
+            src = Path(tmp) / "probe.c"
+            src.write_text("int auvsym_probe(int x) { return x + 1; }\n")
+            try:
+                ok = subprocess.run([cc, extra, "-fPIC", "-c", str(src), "-o",
+                                     str(Path(tmp) / "probe.o")], capture_output=True,
+                                    timeout=60).returncode == 0
+            except (OSError, subprocess.SubprocessError):
+                ok = False
+        hit = _probed[cc] = ["-fPIC", *([extra] if ok else [])]
+    return hit
 
 
 @dataclass(frozen=True)
@@ -236,8 +283,10 @@ def _read_manifest(folder: Path) -> dict | None:
 
 
 def build(gen: GeneratedSource, cc: str | None = None, flags: list[str] | None = None,
-          cache: Path | str | None = None) -> BuiltLibrary:
+          cache: Path | str | None = None, hot: bool = False) -> BuiltLibrary:
     """Compile ``gen`` into the cache, or reuse the library a matching manifest names.
+
+    ``flags`` default: :func:`flags_for` the source (``hot`` passed on).
 
     Raises
     ------
@@ -248,7 +297,7 @@ def build(gen: GeneratedSource, cc: str | None = None, flags: list[str] | None =
     if not cc:
         raise CodegenError("codegen.build: no C compiler found (set `AUVSYM_CC` or `CC`, or "
                            "install gcc); use the virtual machine instead (--no-compile)")
-    flags = default_flags() if flags is None else list(flags)
+    flags = flags_for(gen.source, hot) if flags is None else list(flags)
     key = _key(gen, cc, flags)
     folder = Path(cache) if cache is not None else cache_dir()
     folder = folder / f"{gen.name}-{key[:16]}"
@@ -265,7 +314,7 @@ def build(gen: GeneratedSource, cc: str | None = None, flags: list[str] | None =
     _write_atomic(src, gen.source.encode())
     fd, tmp_lib = tempfile.mkstemp(dir=folder, prefix=f".lib{gen.name}.", suffix=".tmp")
     os.close(fd)
-    cmd = [cc, *flags, "-fPIC", "-shared", str(src), "-o", tmp_lib, "-lm"]
+    cmd = [cc, *_pic_flags(cc), *flags, "-shared", str(src), "-o", tmp_lib, "-lm"]
     start = time.perf_counter()
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True)
@@ -310,7 +359,7 @@ def load(built: BuiltLibrary, names=None, options: dict | None = None) -> dict:
 
 
 def compile_functions(functions, name: str, *, compile: bool = True, flags=None, cache=None,
-                      load_names=None) -> CompiledFunctions:
+                      load_names=None, hot: bool = False) -> CompiledFunctions:
     """Generate, build (or reuse) and load ``functions``; the VM when there is no compiler.
 
     Parameters
@@ -325,6 +374,8 @@ def compile_functions(functions, name: str, *, compile: bool = True, flags=None,
         Compiler flags and cache directory (defaults: :func:`default_flags`, :func:`cache_dir`).
     load_names : sequence of str, optional
         Which Functions to return (default: all); derivatives stay reachable through them.
+    hot : bool, optional
+        Build at ``-O2`` whatever the size (:func:`flags_for`): for code run many times.
 
     Returns
     -------
@@ -350,11 +401,72 @@ def compile_functions(functions, name: str, *, compile: bool = True, flags=None,
             _warned_no_compiler = True
         return CompiledFunctions(vm, False, None, msg, time.perf_counter() - start)
     gen = generate(functions, name)
-    built = build(gen, cc=cc, flags=flags, cache=cache)
+    built = build(gen, cc=cc, flags=flags, cache=cache, hot=hot)
     loaded = load(built, wanted)
     where = "reused" if not built.rebuilt else f"compiled in {built.seconds:.2f} s"
     return CompiledFunctions(loaded, True, built, f"{built.path} ({where})",
                              time.perf_counter() - start)
+
+
+def compile_many(jobs, *, compile: bool = True, flags=None, cache=None,
+                 workers: int | None = None, hot: bool = False) -> list[CompiledFunctions]:
+    """:func:`compile_functions` for several libraries, their compilers run side by side.
+
+    Parameters
+    ----------
+    jobs : sequence of (functions, name) or (functions, name, load_names)
+        One library each, as the arguments of :func:`compile_functions`.
+    compile, flags, cache, hot :
+        As for :func:`compile_functions` (the same for every job).
+    workers : int, optional
+        Compiler processes at once; default the number of CPUs.
+
+    Returns
+    -------
+    list of CompiledFunctions
+        In the order of ``jobs``. The sources are generated one after the other (CasADi), the
+        cache misses compiled concurrently (a thread per compiler process), then loaded; a job
+        whose key is in the cache is only loaded. The first compiler failure is raised after
+        every build has finished.
+    """
+    global _warned_no_compiler
+    from concurrent.futures import ThreadPoolExecutor
+
+    start = time.perf_counter()
+    specs = []
+    for job in jobs:
+        functions, name, *rest = job
+        specs.append((list(functions), name, rest[0] if rest else None))
+    cc = find_compiler() if compile else None
+    if cc is None:
+        if compile and not _warned_no_compiler and specs:
+            warnings.warn("no C compiler found (AUVSYM_CC / CC / cc / gcc / clang): running the "
+                          "CasADi virtual machine instead, several times slower; install gcc "
+                          "for the compiled path", CompilerWarning, stacklevel=2)
+            _warned_no_compiler = True
+        return [compile_functions(fs, name, compile=False, load_names=names)
+                for fs, name, names in specs]
+    gens = [generate(fs, name) for fs, name, _ in specs]
+    n = max(1, min(len(gens), workers or os.cpu_count() or 1))
+    with ThreadPoolExecutor(max_workers=n) as pool:
+        futures = [pool.submit(build, g, cc, flags, cache, hot) for g in gens]
+        outcomes: list[BuiltLibrary | CodegenError] = []
+        for fut in futures:
+            try:
+                outcomes.append(fut.result())
+            except CodegenError as exc:
+                outcomes.append(exc)
+    for o in outcomes:
+        if isinstance(o, CodegenError):
+            raise o
+    out = []
+    for (fs, _name, names), built in zip(specs, outcomes, strict=True):
+        assert isinstance(built, BuiltLibrary)
+        wanted = list(names or [f.name() for f in fs])
+        where = "reused" if not built.rebuilt else f"compiled in {built.seconds:.2f} s"
+        out.append(CompiledFunctions(load(built, wanted), True, built, f"{built.path} ({where})",
+                                     time.perf_counter() - start))
+    return out
 
 
 def manifest_dict(built: BuiltLibrary | None) -> dict | None:

@@ -1,11 +1,14 @@
 """Standalone C export of the discrete-time controller (``auvsym codegen``).
 
-The exported code is the CasADi C of the controller's :meth:`~auvsym.control.Controller.step`
-at the configured rate (for ``rise_nn``: explicit Euler for v, W_hat, V_hat, radial projection
-after the step; the same Function the sampled-data simulation runs), generated with
+The exported code is the controller's :meth:`~auvsym.control.Controller.step` at the
+configured rate (for ``rise_nn``: explicit Euler for v, W_hat, V_hat, radial projection after
+the step; the same Function the sampled-data simulation runs), generated with
 ``casadi_int = int``, plus a small API over it rendered from the Jinja2 templates in
-``auvsym/export/templates/``. The folder is self-contained: C99, no CasADi runtime, no malloc,
-every buffer owned by the caller and sized by macros in the header.
+``auvsym/export/templates/``. Kernel ``loops`` (:data:`KERNELS`, the default for isotropic
+adaptation gains): the network, the weight updates and the projection as C loops
+(``templates/kernel.c.in``) around the CasADi code of the rest (:func:`head_function`); kernel
+``casadi``: the whole step as CasADi code. The folder is self-contained: C99, no CasADi
+runtime, no malloc, every buffer owned by the caller and sized by macros in the header.
 
 For a vehicle with thrusters (:func:`auvsym.model.actuation.thrusters_of`) the step also
 allocates tau to thrust commands by the plant's own rule (:meth:`Plant.thrust
@@ -23,6 +26,7 @@ Stages (each callable alone, docs/architecture.md "codegen in stages"):
 
 * :func:`c_functions` -- the two CasADi Functions with the C-side signature (step, e2(0));
 * :func:`generate_sources` -- their C text (float mode maps the math calls to ``sinf``, ...);
+  :func:`loops_sources` -- the same for the ``loops`` kernel (head, e2(0), the rendered loops);
 * :func:`record_vectors` -- test vectors from the Python closed loop
   (:meth:`ClosedLoop.sample_function <auvsym.closed_loop.ClosedLoop.sample_function>`);
 * :func:`export` -- the folder (generated C, API C/H, ``main.c``, Makefile, vectors, README);
@@ -50,7 +54,7 @@ import numpy as np
 
 from auvsym._casadi.compile_cache import find_compiler
 from auvsym.control import STEP_OUTPUTS, Controller
-from auvsym.control.rise_nn import GAINS, RiseNN
+from auvsym.control.rise_nn import GAINS, GainSymbols, RiseNN
 from auvsym.errors import CodegenError, ConfigError
 from auvsym.layout import DOF_NAMES, JET_ORDERS, PLANT_STATE, VELOCITY_NAMES, Field, Layout
 from auvsym.model import actuation as act
@@ -74,8 +78,12 @@ __all__ = [
     "TestVectors",
     "c_signature",
     "c_functions",
+    "KERNELS",
+    "loops_apply",
+    "head_function",
     "operation_count",
     "generate_sources",
+    "loops_sources",
     "record_vectors",
     "render",
     "export",
@@ -338,6 +346,59 @@ def c_functions(problem: Problem, rate: float,
     return f_step, f_init
 
 
+#: Step kernels of the export: ``loops`` (the NN and the weight updates as plain C loops over a
+#: CasADi-generated head, isotropic adaptation gains only) and ``casadi`` (the whole step as
+#: CasADi straight-line code); ``auto`` picks ``loops`` where it applies.
+KERNELS = ("auto", "loops", "casadi")
+#: Head inputs beyond the step's arguments: the NN output and the RISE integral term.
+_HEAD_EXTRA = ("f_d_hat", "v")
+
+
+def loops_apply(controller: Controller) -> bool:
+    """Whether the ``loops`` kernel can run ``controller``'s step: ``rise_nn`` with isotropic
+    Gamma1, Gamma2 (the projected-Euler rule, whose update needs no continuous projection)."""
+    return isinstance(controller, RiseNN) and controller.isotropic_gains
+
+
+def _kernel(problem: Problem, kernel: str) -> str:
+    if kernel not in KERNELS:
+        raise ConfigError(f"codegen: unknown `kernel` {kernel!r}; expected one of "
+                          f"{', '.join(KERNELS)}")
+    ok = loops_apply(problem.controller)
+    if kernel == "loops" and not ok:
+        raise ConfigError("codegen: the `loops` kernel needs isotropic adaptation gains "
+                          "(Gamma1, Gamma2 multiples of I); use kernel `casadi`")
+    return "loops" if kernel == "auto" and ok else ("casadi" if kernel == "auto" else kernel)
+
+
+def head_function(problem: Problem, rate: float, allocation: bool = True) -> ca.Function:
+    """The CasADi part of the ``loops`` kernel: everything of the step but the NN and the
+    weight updates.
+
+    ``head(eta, nu, eta_d, eta_d_dot, f_d_hat, v, e2_0, k1, ks, alpha, beta) -> (tau, e1, e2,
+    v_next[, u, scale])`` with ``e1, e2`` of (5), (8), (9) (:meth:`RiseNN.tracking_errors`),
+    ``tau = f_d_hat + mu`` (18), (19) and ``v_next = v + dt v_dot`` (20): the same expressions,
+    in the same order, as :meth:`RiseNN.step`, given the NN output ``f_d_hat``; ``u, scale``
+    the thrust allocation of tau (:func:`allocation_outputs`) when there is one.
+    """
+    ctrl = _rise_nn(problem)
+    sig = c_signature(ctrl, allocation_layout(problem, allocation))
+    dt = 1.0 / rate
+    syms = {a.name: ca.SX.sym(a.name, a.size) for a in sig.step_args if a.struct != "state"}
+    syms.update({n: ca.SX.sym(n, N_DOF) for n in _HEAD_EXTRA})
+    g = GainSymbols.of(ca.vertcat(*(syms[n] for n in GAINS.names)))
+    jet = ca.horzcat(syms["eta_d"], syms["eta_d_dot"], ca.DM.zeros(N_DOF, JET_ORDERS - 2))
+    e1, e2 = ctrl.tracking_errors(syms["eta"], syms["nu"], jet, g.k1)
+    outs = {"tau": syms["f_d_hat"] + ctrl.mu(e2, syms["e2_0"], syms["v"], g), "e1": e1,
+            "e2": e2, "v_next": syms["v"] + dt * ctrl.v_dot(e2, g)}
+    if sig.allocation is not None:
+        outs.update(allocation_outputs(problem, outs["tau"]))
+    names_in = ["eta", "nu", "eta_d", "eta_d_dot", *_HEAD_EXTRA, "e2_0", *GAINS.names]
+    names_out = ["tau", "e1", "e2", "v_next", *(sig.allocation.names if sig.allocation else ())]
+    return ca.Function("head", [syms[n] for n in names_in], [outs[n] for n in names_out],
+                       names_in, names_out)
+
+
 def operation_count(f: ca.Function) -> dict[str, int]:
     """Operations per call of an SX Function, by kind (inputs, outputs and constants excluded)."""
     skip = {ca.OP_INPUT, ca.OP_OUTPUT, ca.OP_CONST, ca.OP_PARAMETER}
@@ -417,6 +478,56 @@ def generate_sources(functions: Sequence[ca.Function], basename: str, real: str 
     if real == "float":
         out[f"{basename}.c"] = _float_math(out[f"{basename}.c"])
     return out
+
+
+def loops_sources(problem: Problem, sig: CSignature, f_head: ca.Function, f_init: ca.Function,
+                  basename: str, prefix: str, real: str, rate: float,
+                  avoid_stack: bool = False) -> dict[str, str]:
+    """C source and header of the ``loops`` kernel: CasADi's ``f_head`` and ``f_init``, then
+    ``<prefix>_step_gen`` rendered from ``templates/kernel.c.in``, with the CasADi step's
+    signature (arguments :attr:`CSignature.step_args`, results :attr:`CSignature.step_res`)
+    and ``<prefix>_step_gen_SZ_*`` macros in the header."""
+    ctrl = _rise_nn(problem)
+    if not loops_apply(ctrl):
+        raise CodegenError("codegen: the `loops` kernel needs isotropic Gamma1, Gamma2")
+    srcs = generate_sources([f_head, f_init], basename, real, avoid_stack)
+    hsz = _header_sizes(srcs[f"{basename}.h"], f_head.name())
+    A = {a.name: k for k, a in enumerate(sig.step_args)}
+    R = {(a.name if a.struct != "next" else _NEXT_STATE): k for k, a in enumerate(sig.step_res)}
+    lay = sig.state
+    suffix = "f" if real == "float" else ""
+    f = "f" if real == "float" else ""
+    v_off = lay["v"].offset
+    extra = {"f_d_hat": "fd", "v": f"x_c + {v_off}"}
+    head_args = [extra.get(n) or f"arg[{A[n]}]" for n in f_head.name_in()]
+    head_res = [f"res[{R[_NEXT_STATE]}] + {v_off}" if n == "v_next" else f"res[{R[n]}]"
+                for n in f_head.name_out()]
+    dt = 1.0 / rate
+    g1, g2 = float(ctrl.Gamma1[0, 0]), float(ctrl.Gamma2[0, 0])
+    W, V = lay["W_hat"], lay["V_hat"]
+    ctx = {"P": prefix, "PU": prefix.upper(), "GEN": basename,
+           "NI": V.shape[0], "NH": V.shape[1], "NW": W.shape[0], "NO": W.shape[1],
+           "OFF_W": W.offset, "OFF_V": V.offset, "OFF_v": v_off, "A": A, "R": R,
+           "HEAD_ARGS": head_args, "HEAD_RES": head_res,
+           "GAMMA1": f"{g1:g}", "GAMMA2": f"{g2:g}", "DT": f"{dt:g}",
+           "G1DT": _c_num(g1 * dt, suffix), "G2DT": _c_num(g2 * dt, suffix),
+           "W_B": _c_num(ctrl.W_B, suffix), "V_B": _c_num(ctrl.V_B, suffix),
+           "HALF": _c_num(0.5, suffix), "TANH": "tanh" + f, "SQRT": "sqrt" + f,
+           "ALLOC": sig.allocation is not None}
+    srcs[f"{basename}.c"] += render("kernel.c.in", ctx)
+    name = f"{prefix}_step_gen"
+    decl = (f"/* {name}: the step as C loops over {f_head.name()} ({basename}.c) */\n"
+            f"int {name}(const casadi_real** arg, casadi_real** res, casadi_int* iw, "
+            "casadi_real* w, int mem);\n"
+            f"#define {name}_SZ_ARG {len(sig.step_args)}\n"
+            f"#define {name}_SZ_RES {len(sig.step_res)}\n"
+            f"#define {name}_SZ_IW {hsz['SZ_IW']}\n"
+            f"#define {name}_SZ_W {hsz['SZ_W']}\n")
+    h = srcs[f"{basename}.h"]
+    tail = '#ifdef __cplusplus\n} /* extern "C" */'
+    cut = h.rindex(tail)
+    srcs[f"{basename}.h"] = h[:cut] + decl + h[cut:]
+    return srcs
 
 
 # ----------------------------------------------------------------------------- test vectors
@@ -761,7 +872,7 @@ def _allocation_context(problem: Problem, sig: CSignature) -> dict[str, Any]:
 
 def _context(problem: Problem, sig: CSignature, prefix: str, real: str, rate: float,
              sizes: dict[str, int], gen: str, p_c: np.ndarray,
-             init: ca.Function) -> dict[str, Any]:
+             init: ca.Function, kernel: str = "casadi") -> dict[str, Any]:
     """Everything the templates read: names, constants, and the layouts as loop data."""
     c = _rise_nn(problem)
     f = "f" if real == "float" else ""
@@ -777,7 +888,7 @@ def _context(problem: Problem, sig: CSignature, prefix: str, real: str, rate: fl
                            f"struct; it reads {', '.join(fl.name for fl in init_inputs)}")
     by_name = {a.name: a for a in sig.step_args}
     return {
-        "P": prefix, "PU": PU, "GEN": gen, "REAL": real, "N_DOF": N_DOF,
+        "P": prefix, "PU": PU, "GEN": gen, "REAL": real, "N_DOF": N_DOF, "KERNEL": kernel,
         "COS": "cos" + f, "FABS": "fabs" + f,
         "N_HIDDEN": c.hidden, "N_STATE": sig.state.size,
         "SZ_ARG": sizes["SZ_ARG"], "SZ_RES": sizes["SZ_RES"],
@@ -803,9 +914,10 @@ def _context(problem: Problem, sig: CSignature, prefix: str, real: str, rate: fl
         "alloc_outputs": out_fields[len(OUTPUT):],
         "size_macros": [o for o in out_fields if o.macro],
         "ALLOC_N": next((o.dim for o in out_fields if o.name == "u"), "0"),
-        "result_checks": [f"output->tau, {N_DOF}",
+        # the loops kernel checks tau and the next state itself (its nonzero return)
+        "result_checks": [*([] if kernel == "loops" else [f"output->tau, {N_DOF}"]),
                           *(f"output->{o.name}, {o.dim}" for o in out_fields[len(OUTPUT):]),
-                          f"next, {PU}_N_STATE"],
+                          *([] if kernel == "loops" else [f"next, {PU}_N_STATE"])],
         "init_inputs": init_inputs,
         "late_inputs": [fl for fl in INPUT if fl.name not in init_in],
         "n_jet_init": len(init_inputs) - len(PLANT_STATE),
@@ -828,7 +940,8 @@ def _context(problem: Problem, sig: CSignature, prefix: str, real: str, rate: fl
 def export(problem: Problem, out_dir: str | Path, *, real: str = "double",
            rate: float | None = None, prefix: str = "auvsym_ctrl",
            vectors_horizon: float | None = None, index: int = 0,
-           avoid_stack: bool = False, allocation: bool = True) -> EmbeddedExport:
+           avoid_stack: bool = False, allocation: bool = True,
+           kernel: str = "auto") -> EmbeddedExport:
     """Write the standalone C controller folder for ``problem``.
 
     Parameters
@@ -848,6 +961,11 @@ def export(problem: Problem, out_dir: str | Path, *, real: str = "double",
     allocation : bool
         For a vehicle with thrusters, include the thrust allocation in the step (output ``u``,
         ``scale``; the rule of ``simulation.allocation``). No effect without thrusters.
+    kernel : {"auto", "loops", "casadi"}
+        How ``<prefix>_step_gen`` is written (:data:`KERNELS`): ``loops`` (the NN forward pass,
+        the weight updates and the radial projection as C loops around a CasADi-generated
+        head, :func:`loops_sources`; isotropic Gamma1, Gamma2 only) or ``casadi`` (the whole
+        step as CasADi straight-line code); ``auto``: ``loops`` where it applies.
     """
     _check_real(real, ConfigError)
     if not _PREFIX_RE.match(prefix):
@@ -858,12 +976,17 @@ def export(problem: Problem, out_dir: str | Path, *, real: str = "double",
                     else vectors_horizon)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    kernel = _kernel(problem, kernel)
     f_step, f_init = c_functions(problem, rate, allocation)
     sig = c_signature(problem.controller, allocation_layout(problem, allocation))
     gen = f"{prefix}_gen"
     f_step = _renamed(f_step, f"{prefix}_step_gen")
     f_init = _renamed(f_init, f"{prefix}_e2_0_gen")
-    srcs = generate_sources([f_step, f_init], gen, real, avoid_stack)
+    if kernel == "loops":
+        f_head = _renamed(head_function(problem, rate, allocation), f"{prefix}_head_gen")
+        srcs = loops_sources(problem, sig, f_head, f_init, gen, prefix, real, rate, avoid_stack)
+    else:
+        srcs = generate_sources([f_step, f_init], gen, real, avoid_stack)
     sz_step = _header_sizes(srcs[f"{gen}.h"], f"{prefix}_step_gen")
     sz_init = _header_sizes(srcs[f"{gen}.h"], f"{prefix}_e2_0_gen")
     sizes = {k: max(sz_step[k], sz_init[k]) for k in sz_step}
@@ -878,7 +1001,7 @@ def export(problem: Problem, out_dir: str | Path, *, real: str = "double",
                  "work": work_bytes, "work_w_only": sizes["SZ_W"] * rb}
     loop = problem.closed_loop(index)
     p_c = loop.param_layout.get(problem.parameter_vector(index), "controller")
-    ctx = _context(problem, sig, prefix, real, rate, sizes, gen, p_c, f_init)
+    ctx = _context(problem, sig, prefix, real, rate, sizes, gen, p_c, f_init, kernel)
     files = {f"{gen}.c": srcs[f"{gen}.c"], f"{gen}.h": srcs[f"{gen}.h"]}
     for template, name in _TEMPLATE_FILES.items():
         files[name.format(P=prefix)] = render(template, ctx)
@@ -886,7 +1009,8 @@ def export(problem: Problem, out_dir: str | Path, *, real: str = "double",
                              allocation=allocation)
     ops = operation_count(f_step)
     info = {"samples": vectors.n_samples, "horizon_s": horizon, "every": vectors.every,
-            "trajectory": problem.trajectories[index].name, "tolerance": REAL_TYPES[real]}
+            "trajectory": problem.trajectories[index].name, "tolerance": REAL_TYPES[real],
+            "kernel": kernel}
     files["README.md"] = render("README.md.in", dict(
         ctx, N_SAMPLES=vectors.n_samples, HORIZON=f"{horizon:g}",
         TRAJ=problem.trajectories[index].name, OPS=ops["total"],
