@@ -244,18 +244,22 @@ def validate(result, series: dict, check: dict | None, *, check_source: str = ""
             rows.append({**_row(name, None, None, None,
                                 f"n/a: needs beta2 from check-gains ({why})"), "kind": "lyapunov"})
     else:
-        P, V, fit_rms = _lyapunov(prob, cl, series, float(beta2))
+        P, V, fit_rms, quad_err = _lyapunov(prob, cl, series, float(beta2))
         tag = "" if theorem_applies else (
             f" (no prediction: {'; '.join(outside)})" if outside and verdict == "holds"
             else " (no prediction: conditions (35) fail)")
-        rows.append(_row("P(t) = P(0) - int L >= 0", P.min(), 0.0, bool(P.min() >= 0),
+        quad = (f"; int L by the trapezoid rule on the output grid, error estimated at "
+                f"{quad_err:.3g} (against every second point), allowed twice over")
+        rows.append(_row("P(t) = P(0) - int L >= 0", P.min(), -2 * quad_err,
+                         bool(P.min() >= -2 * quad_err),
                          f"min P; P(0) = {P[0]:.4g} with the per-axis beta (check-gains' y(0) "
-                         f"takes the proof's scalar beta1 = min beta){tag}", theorem_applies))
-        rise = float(np.max(V - np.minimum.accumulate(V)))
-        tol = V_RTOL * float(np.max(np.abs(V)))
-        rows.append(_row("V(t) of (39) non-increasing", rise, tol, bool(rise <= tol),
-                         f"largest rise of V; V(0) = {V[0]:.4g}, tol = {V_RTOL:g} max|V|{tag}",
+                         f"takes the proof's scalar beta1 = min beta){quad}{tag}",
                          theorem_applies))
+        rise = float(np.max(V - np.minimum.accumulate(V)))
+        tol = V_RTOL * float(np.max(np.abs(V))) + 2 * quad_err
+        rows.append(_row("V(t) of (39) non-increasing", rise, tol, bool(rise <= tol),
+                         f"largest rise of V; V(0) = {V[0]:.4g}, tol = {V_RTOL:g} max|V| + "
+                         f"2 x the quadrature error {quad_err:.3g}{tag}", theorem_applies))
         for r in rows[-2:]:
             r["kind"] = "lyapunov"
         if theorem_applies:
@@ -350,10 +354,25 @@ def _lyapunov(prob, cl, series, beta2: float):
     N_B1 = -wsv(Wi[None], Vh) - wsv(Wh, Vt)
     N_B2 = wsv(Wh, Vt) + wsv(Wt, Vh)
     e2_dot = r - alpha * e2
-    L = np.sum(r * (N_B1 + N_d - beta1 * np.sign(e2)), 1) + np.sum(e2_dot * N_B2, 1) \
-        - beta2 * np.sum(e2**2, 1)
+    # L = L_c - sum_i beta_i r_i sgn(e2_i) with L_c continuous. The sign term jumps as e2
+    # chatters, faster than any output grid resolves, so it is integrated by parts instead:
+    # r_i = e2_dot_i + alpha_i e2_i and d|e2_i|/dt = sgn(e2_i) e2_dot_i (a.e., e2 absolutely
+    # continuous), so int_0^t beta_i r_i sgn(e2_i) = beta_i (|e2_i(t)| - |e2_i(0)|)
+    # + int_0^t beta_i alpha_i |e2_i|: every integrand left is continuous (r is: tau is
+    # continuous, only v_dot jumps), and the trapezoid rule on the output grid converges.
+    L_c = np.sum(r * (N_B1 + N_d), 1) + np.sum(e2_dot * N_B2, 1) - beta2 * np.sum(e2**2, 1)
+    abs_e2 = np.abs(e2)
+    sign_part = np.sum(beta1 * (abs_e2 - abs_e2[0]), 1) + \
+        cumulative_trapezoid(np.sum(beta1 * alpha * abs_e2, 1), t, initial=0.0)
     P0 = float(np.sum(beta1 * np.abs(e2[0])) - e2[0] @ (N_d[0] + N_B[0]))
-    P = P0 - cumulative_trapezoid(L, t, initial=0.0)
+    P = P0 - cumulative_trapezoid(L_c, t, initial=0.0) + sign_part
+    # the quadrature's error, estimated by the same rule on every second output point: L_c
+    # varies on the time scale of the chattering, which no output grid resolves
+    h2 = slice(0, None, 2)
+    P_2h = P0 - cumulative_trapezoid(L_c[h2], t[h2], initial=0.0) + \
+        np.sum(beta1 * (abs_e2[h2] - abs_e2[0]), 1) + \
+        cumulative_trapezoid(np.sum(beta1 * alpha * abs_e2[h2], 1), t[h2], initial=0.0)
+    quad_err = float(np.max(np.abs(P[h2] - P_2h))) if t.size > 2 else 0.0
     G1i = np.linalg.inv(c.Gamma1)
     G2i = np.linalg.inv(c.Gamma2)
     Q = 0.5 * float(np.min(alpha)) * (np.einsum("nij,ik,nkj->n", Wt, G1i, Wt)
@@ -361,4 +380,4 @@ def _lyapunov(prob, cl, series, beta2: float):
     M = np.asarray(prob.vehicle.M, float)
     V = 0.5 * np.sum(e1**2, 1) + 0.5 * np.sum(e2**2, 1) + 0.5 * np.einsum("ni,ij,nj->n", r, M, r) \
         + P + Q
-    return P, V, fit_rms
+    return P, V, fit_rms, quad_err

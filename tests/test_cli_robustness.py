@@ -113,7 +113,8 @@ def test_a_bad_number_option_names_the_option(no_work):
     assert code == 2 and "--rtol" in err and "positive finite number" in err
 
 
-@pytest.mark.parametrize("command", [None, "info", "check-gains", "simulate", "codegen"])
+@pytest.mark.parametrize("command", [None, "info", "check-gains", "design", "simulate", "roa",
+                                     "sweep", "compare", "codegen"])
 def test_every_help_lists_its_exit_codes(command):
     code, out, _ = run_main(*([command] if command else []), "--help")
     assert code == 0

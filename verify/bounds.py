@@ -599,31 +599,11 @@ class BestEstimate(NamedTuple):
 def estimate_n_b(ctx: BoundContext, _cf: NBClosedForms, *, name: str,
                  salt: int) -> list[BestEstimate]:
     """Sampled sup over each trajectory x the weight balls: zeta2 ||N_B||, zeta4 ||N_B_dot||
-    at e2 = 0, zeta5 ||N_B_dot(e2) - N_B_dot(0)|| over ||e2|| <= 1."""
-    problem = ctx.problem
-    c = problem.controller
-    es = problem.error_system
-    out = []
-    for traj in problem.trajectories:
-        b = _Builder(problem, traj)
-        W = ca.SX.sym("W", c.n_W)
-        V = ca.SX.sym("V", c.n_V)
-        Wm, Vm = ca.reshape(W, *c.W_shape), ca.reshape(V, *c.V_shape)
-        blocks = [*b.time_blocks(), *_weight_blocks(problem)]
-        if name == "zeta2":
-            expr = es.N_B_function(Wm, Vm, b.jet, ca.DM.zeros(6))[0]
-            F = b.fn(name, [W, V], expr)
-        elif name == "zeta4":
-            expr = es.N_B_function(Wm, Vm, b.jet, ca.DM.zeros(6))[1]
-            F = b.fn(name, [W, V], expr)
-        else:
-            u = ca.SX.sym("u", 6)
-            expr = es.N_B_function(Wm, Vm, b.jet, u)[1] - \
-                es.N_B_function(Wm, Vm, b.jet, ca.DM.zeros(6))[1]
-            F = b.fn(name, [W, V, u], expr)
-            blocks.append(Block.ball("e2_unit", 6, 1.0))
-        out.append(BestEstimate(_est(ctx, F, blocks, salt), traj.name))
-    return out
+    at e2 = 0, zeta5 ||N_B_dot(e2) - N_B_dot(0)|| over ||e2|| <= 1 (:mod:`.weight_sups`)."""
+    from auvsym.verify import weight_sups
+
+    return [BestEstimate(weight_sups.estimate(ctx, _Builder(ctx.problem, traj), name, salt),
+                         traj.name) for traj in ctx.problem.trajectories]
 
 
 def certify_n_b(ctx: BoundContext, cf: NBClosedForms, per_traj: list[BestEstimate], *,
@@ -736,9 +716,209 @@ def _rho_dominant(problem, traj, gains, arg, cand: float) -> str:
             f"{cand:.3g})")
 
 
+class RhoBoundParts(NamedTuple):
+    """One trajectory's certified pieces of rho(s): the Lipschitz constants of the weight-free
+    part h(z) = S_dot + e2 on the grid (None where interval arithmetic gave none) and the
+    constant of the update-law terms (None when the sups it needs are not certified)."""
+
+    trajectory: str
+    lipschitz: list[float | None]
+    update_law: float | None
+    how: str
+
+
+def update_law_constant(problem, g1: float, g01: float) -> float:
+    """c_u with ||W_hat_dot^T sigma + W_hat^T sigma' V_hat_dot^T gamma_d|| <= c_u ||e2|| on
+    the weight balls (docs/check-gains.md, "rho"), given sup ||gamma_d_dot|| = ``g1`` and
+    sup ||gamma_d|| ||gamma_d_dot|| = ``g01`` (at the same t).
+
+    ||proj(Y)||_F <= kappa ||Y||_F (an oblique projector), ||sigma'||_2 <= 1/4,
+    ||sigma||_2 <= sqrt(N2 + 1) (logistic values in (0, 1), bias 1), ||A||_2 <= ||A||_F:
+
+    - ||W_hat_dot^T sigma|| <= kappa1 lambda1 (1/4) sqrt(V_B) g1 sqrt(N2 + 1) ||e2||;
+    - ||W_hat^T sigma' V_hat_dot^T gamma_d|| <= sqrt(W_B) (1/4) kappa2 lambda2 (1/4)
+      sqrt(W_B) g1 g0 ||e2||.
+    """
+    c = problem.controller
+    k1, l1 = _kappa(c.Gamma1)
+    k2, l2 = _kappa(c.Gamma2)
+    d1 = nn.LOGISTIC_D1_MAX
+    n2 = c.W_shape[0] - 1
+    return (k1 * l1 * d1 * math.sqrt(c.V_B) * math.sqrt(n2 + 1) * g1 +
+            k2 * l2 * d1 * d1 * c.W_B * g01)
+
+
+def _rho_parts(ctx: BoundContext, traj, s_grid) -> RhoBoundParts:
+    """Certified pieces of rho on one trajectory: interval enclosures of dh/dz over the box
+    [-s, s]^18 (which holds the ball ||z|| <= s), branch and bound over t and p; the sups of
+    ||gamma_d_dot|| and ||gamma_d|| ||gamma_d_dot|| by interval arithmetic too."""
+    problem, settings = ctx.problem, ctx.settings
+    es = problem.error_system
+    g = ca.DM(gain_vector(ctx.gains))
+    b = _Builder(problem, traj)
+    z = _z_syms()
+    S_dot = es.S_function(z[0:6], z[6:12], z[12:18], b.jet, g)[1]
+    h = S_dot + z[6:12]
+    Jh = ca.jacobian(h, z)
+    G = b.fn("dh_dz", [z], ca.vec(Jh))
+    balls = [[*b.time_blocks(), Block.ball("z", 18, float(s))] for s in s_grid]
+    lips = _certified_matrix_norms(G, balls, (6, 18))
+    lips = _centered_lipschitz(b, z, Jh, G, balls, s_grid, lips)
+    gd, gdd = nn.gamma_d(b.jet), nn.gamma_d_dot(b.jet)
+    tb = b.time_blocks()
+    g1 = _certify(b.fn("gamma_d_dot", [], gdd), tb, settings, components=False).upper
+    g01 = _certify(b.fn("g0g1", [], ca.norm_2(gd) * ca.norm_2(gdd)), tb, settings,
+                   components=False).upper
+    cu = None if g1 is None or g01 is None else update_law_constant(problem, g1, g01)
+    how = ("||h(z)|| <= sup ||dh/dz||_2 ||z|| (mean value; h = S_dot + e2, h(0) = 0; "
+           "interval enclosure of dh/dz over [-s, s]^18 and 64 pieces of [0, T], the "
+           "parameter box whole; ||A||_2 <= ||M||_2 for |A| <= M) plus the update-law terms "
+           "<= c_u ||e2|| (closed form through kappa, lambda_max(Gamma), the radii and the "
+           "certified sups of ||gamma_d_dot|| and ||gamma_d|| ||gamma_d_dot||)")
+    return RhoBoundParts(traj.name, lips, cu, how)
+
+
+def _certified_matrix_norms(F, block_sets, shape, pieces: int = 64,
+                            stack: tuple[int, int] | None = None) -> list[float | None]:
+    """Certified sups of ||A||_2, A = reshape(F(blocks), shape), over each set of blocks in
+    ``block_sets`` (the same structure, other boxes), in one vectorised interval evaluation.
+
+    Each box is cut into ``pieces`` sub-boxes that split the first block (time) evenly and
+    cover it; on each, the entry magnitudes are bounded by M (|A| <= M entrywise), so
+    ||A||_2 <= || |A| ||_2 <= ||M||_2 (the spectral norm is monotone on nonnegative matrices).
+    ||M||_2 is computed by numpy's SVD, backward stable with a relative error of a few n eps,
+    and rounded up by a relative 1e-10 to cover it. None for a set whose enclosure is not
+    finite; all None when interval arithmetic does not support the function.
+
+    ``stack = (m, n)``: A is a stack of ``shape[1]`` matrices H_k of shape (m, n) (column k of
+    A is vec(H_k)) and the figure is sqrt(sum_k ||H_k||_2^2) instead of ||A||_2.
+    """
+    from auvsym.verify.interval import IntervalFunction
+
+    blocks0 = block_sets[0]
+    Ls, Hs = [], []
+    for blocks in block_sets:
+        boxes = [bl.box() for bl in blocks]
+        lo = np.concatenate([bx[0] for bx in boxes])
+        hi = np.concatenate([bx[1] for bx in boxes])
+        L = np.repeat(lo[:, None], pieces, axis=1)
+        H = np.repeat(hi[:, None], pieces, axis=1)
+        edges = np.linspace(lo[0], hi[0], pieces + 1)
+        edges[-1] = hi[0]
+        L[0], H[0] = edges[:-1], edges[1:]
+        Ls.append(L)
+        Hs.append(H)
+    x = ca.SX.sym("x", Ls[0].shape[0])
+    args, j = [], 0
+    for bl in blocks0:
+        args.append(x[j : j + bl.size])
+        j += bl.size
+    G = ca.Function("G", [x], [F(*args)])
+    try:
+        olo, ohi = IntervalFunction(G).evaluate([np.hstack(Ls)], [np.hstack(Hs)])
+    except (NotImplementedError, ValueError):
+        return [None] * len(block_sets)
+    mag = np.maximum(np.abs(olo[0]), np.abs(ohi[0]))  # (nnz, pieces * sets)
+    rows = np.asarray(G.sparsity_out(0).row())  # structural nonzeros of vec(A), column-major
+    out: list[float | None] = []
+    for k in range(len(block_sets)):
+        part = mag[:, k * pieces:(k + 1) * pieces]
+        if not np.all(np.isfinite(part)):
+            out.append(None)
+            continue
+        full = np.zeros((shape[0] * shape[1], pieces))
+        full[rows] = part
+        worst = 0.0
+        for i in range(pieces):
+            A = full[:, i].reshape(shape, order="F")
+            if stack is None:
+                worst = max(worst, float(np.linalg.norm(A, 2)))
+            else:
+                worst = max(worst, math.sqrt(sum(
+                    float(np.linalg.norm(A[:, k].reshape(stack, order="F"), 2)) ** 2
+                    for k in range(shape[1]))))
+        out.append(worst * (1 + 1e-10) + 1e-300)
+    return out
+
+
+#: Above this size of the second derivative's SX graph the centred form of rho is not tried.
+CENTRED_MAX_INSTRUCTIONS = 120_000
+
+
+def _centered_lipschitz(b, z, Jh, G, balls, s_grid, direct: list[float | None]
+                        ) -> list[float | None]:
+    """The smaller of the direct enclosure of sup ||dh/dz|| over the ball and a centred form.
+
+    Centred form (the mean value theorem applied to dh/dz along the segment from 0):
+    dh/dz(z) = dh/dz(0) + sum_k H_k(xi) z_k with H_k = d(dh/dz)/dz_k, and by Cauchy-Schwarz
+    ||sum_k H_k z_k||_2 <= sqrt(sum_k ||H_k||_2^2) ||z||, so on ||z|| <= s
+
+        sup ||dh/dz|| <= sup_t ||dh/dz(0)||_2 + s sup_box sqrt(sum_k ||H_k||_2^2).
+
+    Both are certified; the centred one is tight at small s (its first term is the exact
+    linearisation, enclosed over t only). It is tried at the smallest radius first and kept
+    for the whole grid only where it is the smaller; it is skipped when the second derivative
+    has more than :data:`CENTRED_MAX_INSTRUCTIONS` SX instructions (the paper's vehicle: about
+    1.9e5, and its 11-station cross-flow makes the centred form no tighter there).
+    """
+    GH = b.fn("d2h_dz2", [z], ca.vec(ca.jacobian(ca.vec(Jh), z)))
+    if GH.n_instructions() > CENTRED_MAX_INSTRUCTIONS:
+        return direct
+    zero = [[*b.time_blocks(), Block.fixed("z", np.zeros(18))]]
+    d0 = _certified_matrix_norms(G, zero, (6, 18), pieces=256)[0]
+    if d0 is None:
+        return direct
+
+    def centred(k_sets):
+        hs = _certified_matrix_norms(GH, [balls[k] for k in k_sets], (108, 18),
+                                     pieces=16, stack=(6, 18))
+        return [None if hv is None else _up_sum(d0, float(s_grid[k]) * hv)
+                for k, hv in zip(k_sets, hs, strict=True)]
+
+    first = centred([0])[0]
+    if first is None or (direct[0] is not None and first >= direct[0]):
+        return direct
+    cen = [first, *centred(list(range(1, len(s_grid))))]
+    return [c if d is None else d if c is None else min(c, d)
+            for c, d in zip(cen, direct, strict=True)]
+
+
+def _up_sum(a: float, b: float) -> float:
+    """a + b rounded up (one rounding: a relative 2 eps suffices)."""
+    return (a + b) * (1 + 4 * np.finfo(float).eps)
+
+
 def rho_curve(ctx: BoundContext, _shared: None, est: RhoEstimate) -> Curve:
-    """No certified rho yet: the curve is the estimate."""
-    return Curve("rho", est.s, est.values, None, dominant=est.dominant, note=RHO_NOTE)
+    """rho(s) certified on the estimate's grid: over the trajectory set the largest of the
+    trajectories' bounds, L(s) + c_u, made nondecreasing; no bound (None) when one
+    trajectory has none or certification was not asked for."""
+    if not ctx.settings.certify:
+        return Curve("rho", est.s, est.values, None, dominant=est.dominant,
+                     note=f"{RHO_NOTE}; bound not requested (--no-certify)")
+    parts = [_rho_parts(ctx, traj, est.s) for traj in ctx.problem.trajectories]
+    per_traj = []
+    missing = []
+    for pt in parts:
+        if pt.update_law is None or any(v is None or not math.isfinite(v)
+                                        for v in pt.lipschitz):
+            missing.append(pt.trajectory)
+            continue
+        per_traj.append(np.asarray(pt.lipschitz, float) + pt.update_law)
+    note = RHO_NOTE
+    if missing:
+        note += ("; not certified: interval arithmetic gave no finite bound on trajectory " +
+                 ", ".join(f"`{m}`" for m in missing))
+        return Curve("rho", est.s, est.values, None, dominant=est.dominant, note=note)
+    bound = np.maximum.accumulate(np.maximum.reduce(per_traj))
+    # the estimate is attained: a bound below it would be a bug of the first order
+    if np.any(est.values > bound * (1 + 1e-9)):
+        raise RuntimeError(f"rho: certified bound {bound} below the attained estimate "
+                           f"{est.values} (a bug: please report it)")
+    lip = max(max(cast(float, v) for v in pt.lipschitz) for pt in parts)
+    cu = max(cast(float, pt.update_law) for pt in parts)
+    note += (f"; bound: {parts[0].how}; at s = R_op: sup ||dh/dz|| <= {lip:.4g}, "
+             f"c_u = {cu:.4g}")
+    return Curve("rho", est.s, est.values, bound, dominant=est.dominant, note=note)
 
 
 def report_rho(ctx: BoundContext, _shared: None, figures: dict) -> dict:

@@ -15,6 +15,14 @@ from auvsym.verify.registry import DEFAULT_REGISTRY, BoundSpec, Registry
 __all__ = ["terminal", "markdown", "write_json"]
 
 
+def _ratio(b, e) -> str:
+    """bound / estimate, or '-' when either is not a positive finite number."""
+    if isinstance(b, (int, float)) and isinstance(e, (int, float)) and e > 0 and \
+            math.isfinite(b):
+        return _g(b / e)
+    return "-"
+
+
 def _g(x) -> str:
     if x is None:
         return "-"
@@ -121,6 +129,10 @@ def terminal(d: dict, registry: Registry | None = None) -> str:
         parts.append("")
         parts.append(f"{name}(s) ({c['method']}): " + ", ".join(
             f"{name}({_g(s)}) = {_g(v)}" for s, v in zip(c["s"], c["value"], strict=True)))
+        if c.get("bound") is not None and c["method"] == "bound":
+            parts.append("  estimate (a lower bound) / gap: " + ", ".join(
+                f"{_g(e)} / x{_ratio(b, e)}"
+                for e, b in zip(c["estimate"], c["bound"], strict=True)))
         if c.get("dominant"):
             parts.append(f"  dominant: {c['dominant']}")
     parts.append("")
@@ -188,8 +200,11 @@ def markdown(d: dict, registry: Registry | None = None) -> str:
     for spec, c in _entries(d, registry.curves()):
         name = spec.report_label
         parts += ["", f"{name}(s), {c['method']}:", ""]
-        parts.append(_md_table(("s", f"{name}(s)"), [(_g(s), _g(v)) for s, v in
-                                                    zip(c["s"], c["value"], strict=True)]))
+        bnd = c.get("bound") or [None] * len(c["s"])
+        parts.append(_md_table(("s", f"{name}(s)", "estimate", "bound"),
+                               [(_g(s), _g(v), _g(e), "-" if b is None else _g(b))
+                                for s, v, e, b in zip(c["s"], c["value"], c["estimate"], bnd,
+                                                      strict=True)]))
     parts += ["", "## Conditions", ""]
     parts.append(_md_table(("id", "lhs", "rhs", "margin", "state", "condition", "note"),
                            [(*r, c["note"]) for r, c in zip(_cond_rows(d), d["conditions"],

@@ -21,12 +21,15 @@ __all__ = [
     "positive_float",
     "Stages",
     "config_fingerprint",
+    "fmt_value",
 ]
 
 #: Every exit status of ``auvsym`` (README "Commands", every ``--help``).
 EXIT_CODES: dict[int, str] = {
-    0: "success (check-gains: every condition of Theorem 2 holds)",
-    1: "check-gains: a condition of Theorem 2 fails",
+    0: "success (check-gains: every condition of Theorem 2 holds; design: a certified "
+       "config was found and written)",
+    1: "check-gains: a condition of Theorem 2 fails; design: no certified config exists in "
+       "the searched space",
     2: "usage or configuration error: one line on stderr naming the key or argument",
     3: "the integrator failed (partial results are written first)",
     4: "the C compiler or code generation failed",
@@ -43,6 +46,10 @@ COMMAND_EXIT_CODES: dict[str | None, tuple[int, ...]] = {
     "check-gains": (0, 1, 2, 4, 70, 130),
     "simulate": (0, 2, 3, 4, 5, 70, 130),
     "codegen": (0, 2, 4, 70, 130),
+    "design": (0, 1, 2, 4, 70, 130),
+    "roa": (0, 2, 3, 4, 5, 70, 130),
+    "sweep": (0, 2, 3, 4, 70, 130),
+    "compare": (0, 2, 3, 4, 70, 130),
 }
 
 
@@ -176,3 +183,14 @@ def add_config_command(subparsers, name: str, summary: str, description: str,
     p.add_argument("config", help=CONFIG_HELP)
     p.add_argument("--out", required=True, metavar="DIR", help=out_help)
     return p
+
+
+def fmt_value(v) -> str:
+    """A table cell: '-' for None, yes/no for a bool, 4 significant digits for a float."""
+    if v is None:
+        return "-"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)

@@ -139,9 +139,12 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _extra_commands():
-    """Subcommands that live in their own modules (check-gains, simulate, codegen)."""
+    """Subcommands that live in their own modules (check-gains, design, simulate, roa, sweep,
+    compare, codegen)."""
     regs = []
-    for modname in ("auvsym.cli.check", "auvsym.cli.simulate", "auvsym.cli.codegen"):
+    for modname in ("auvsym.cli.check", "auvsym.cli.design", "auvsym.cli.simulate",
+                    "auvsym.cli.roa", "auvsym.cli.sweep", "auvsym.cli.compare",
+                    "auvsym.cli.codegen"):
         try:
             mod = importlib.import_module(modname)
         except ModuleNotFoundError as exc:

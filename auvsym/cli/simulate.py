@@ -16,10 +16,10 @@ import time
 import warnings
 from pathlib import Path
 
-from auvsym.cli.common import Stages, add_config_command, positive_float
+from auvsym.cli.common import Stages, add_config_command, fmt_value, positive_float
 from auvsym.errors import ConfigError, IntegrationError, PredictionError
 
-__all__ = ["register"]
+__all__ = ["register", "read_check_json", "check_made_for"]
 
 _DOF = ("x", "y", "z", "phi", "theta", "psi")
 
@@ -54,14 +54,7 @@ def register(subparsers) -> None:
     p.set_defaults(func=_run)
 
 
-def _fmt(v) -> str:
-    if v is None:
-        return "-"
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    if isinstance(v, float):
-        return f"{v:.4g}"
-    return str(v)
+_fmt = fmt_value
 
 
 def _print_summary(summary: dict, out: Path) -> None:
@@ -116,7 +109,7 @@ def _print_table(table: dict) -> None:
         print(f"  WARNING: {line}")
 
 
-def _read_check_json(path: str) -> dict | None:
+def read_check_json(path: str) -> dict | None:
     """The check-gains result in ``path`` (read before any work), or a ConfigError. JSON
     ``null`` stands for "no results" (the theorem table then says so)."""
     try:
@@ -138,7 +131,7 @@ def _read_check_json(path: str) -> dict | None:
     return data
 
 
-def _check_made_for(data: dict | None, problem, args) -> None:
+def check_made_for(data: dict | None, problem, args) -> None:
     """Refuse a check-gains result recorded for another config (its section hashes differ)."""
     from auvsym.cli.common import config_fingerprint
     from auvsym.config.fingerprint import differing_sections
@@ -169,7 +162,7 @@ def _load_check(args, problem):
     if args.check_json:
         if hasattr(args, "check_data"):  # read (and matched to the config) by _run
             return args.check_data, f"read from {args.check_json}"
-        return _read_check_json(args.check_json), f"read from {args.check_json}"
+        return read_check_json(args.check_json), f"read from {args.check_json}"
     from auvsym.cli.check import run_check_gains
 
     with _stage(args, "check-gains (pass --check-json FILE to reuse a saved result)"):
@@ -182,7 +175,7 @@ def _run(args) -> int:
 
     check_outputs(dirs=[("--out", args.out)])
     if args.check_json and not args.no_validate:
-        args.check_data = _read_check_json(args.check_json)
+        args.check_data = read_check_json(args.check_json)
     validating = not args.no_validate
     plan = ["building the problem", "compiling and integrating"]
     if validating and not args.check_json:
@@ -204,7 +197,7 @@ def _cmd_simulate(args) -> int:
         raise ConfigError(f"--trajectory: index {args.trajectory} out of range; the config has "
                           f"{len(problem.trajectories)} trajectories")
     if hasattr(args, "check_data") and problem.is_rise_nn:
-        _check_made_for(args.check_data, problem, args)
+        check_made_for(args.check_data, problem, args)
     from auvsym._casadi.compile_cache import CompilerWarning
 
     with warnings.catch_warnings(record=True) as caught, \

@@ -1,0 +1,223 @@
+"""``auvsym roa CONFIG --samples N --out DIR``: the region of attraction by Monte Carlo.
+
+Runs N closed-loop simulations per radius on Dask (``--scheduler``: a local cluster by default,
+``synchronous`` in-process, or a scheduler's address), from initial errors in random directions
+scaled to the radius s of Theorem 2 (:mod:`auvsym.sim.roa`), and writes roa.json, roa.csv,
+runs.csv and roa.png.
+
+Exit codes: 0 done; 2 usage or configuration error (``--out`` and ``--check-json`` are checked
+before any work); 3 a task failed for good, or the integrator could not finish a run inside the
+certified radius (its prediction is then unchecked; the results are written first); 5 a run
+inside the certified radius contradicts Theorem 2 (all outputs are written first).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+from auvsym.cli.common import add_config_command, positive_float
+from auvsym.errors import ConfigError, IntegrationError, PredictionError
+
+__all__ = ["register", "parse_radii"]
+
+
+def parse_radii(text: str) -> list[float]:
+    """argparse type of ``--radii``: comma-separated positive finite numbers."""
+    out = []
+    for part in text.split(","):
+        part = part.strip()
+        try:
+            v = float(part)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected numbers separated by commas; received "
+                                             f"{part!r}") from None
+        if not (v > 0 and math.isfinite(v)):
+            raise argparse.ArgumentTypeError(f"every radius must be positive and finite; "
+                                             f"received {part}")
+        out.append(v)
+    if not out:
+        raise argparse.ArgumentTypeError("expected at least one radius")
+    return out
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number; received {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive number; received {text}")
+    return v
+
+
+def add_engine_options(p: argparse.ArgumentParser) -> None:
+    """The options ``roa`` and ``sweep`` share: scheduler, workers, batch, simulation."""
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="`synchronous` (in this process), or a Dask scheduler address "
+                   "(tcp://host:port); default: a local cluster, one single-threaded worker "
+                   "process per core")
+    p.add_argument("--workers", type=_positive_int,
+                   help="worker processes of the local cluster (default: one per core)")
+    p.add_argument("--batch", type=_positive_int,
+                   help="simulations per task (default: about four tasks per worker)")
+    p.add_argument("--horizon", type=positive_float, help="simulated time [s]")
+    p.add_argument("--mode", choices=("continuous", "sampled"), help="controller mode")
+    p.add_argument("--trajectory", type=int, default=0, metavar="INDEX",
+                   help="index of the trajectory in the config (default 0)")
+    p.add_argument("--no-compile", action="store_true",
+                   help="run CasADi's virtual machine instead of compiled C")
+
+
+def register(subparsers) -> None:
+    """Add the ``roa`` subcommand."""
+    p = add_config_command(
+        subparsers, "roa", "region of attraction by Monte Carlo (converged fraction vs radius)",
+        "Simulate N runs per radius from random initial errors scaled to the radius s of "
+        "Theorem 2 (s = ||y(0)|| sqrt(2 max(m_high/2, 1) / min(1, m_low))), on Dask; write "
+        "roa.json, roa.csv, runs.csv and roa.png. Runs inside a certified radius are checked "
+        "against the theorem's predictions (exit 5 on a contradiction).",
+        out_help="output directory (created)")
+    p.add_argument("--samples", type=_positive_int, default=100, metavar="N",
+                   help="runs per radius (default 100)")
+    p.add_argument("--radii", type=parse_radii, metavar="R1,R2,...",
+                   help="radii s (default: a geometric set around the certified radius, else "
+                   "around the config's own s)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the directions (default 0)")
+    p.add_argument("--check-json", metavar="FILE",
+                   help="check-gains results (`auvsym check-gains --json`) instead of running "
+                   "the check; refused if made for another config")
+    p.add_argument("--check-samples", type=_positive_int, metavar="N",
+                   help="samples of the check-gains run when no --check-json is given "
+                   "(default: the config's estimation.samples)")
+    add_engine_options(p)
+    p.set_defaults(func=_run)
+
+
+def load_check(args, problem) -> tuple[dict | None, str]:
+    """check-gains' result: ``--check-json`` (matched to the config) or a fresh run."""
+    from auvsym.cli.simulate import check_made_for
+
+    if args.check_json:
+        check_made_for(args.check_data, problem, args)
+        return args.check_data, f"read from {args.check_json}"
+    from auvsym.cli.check import StageProgress
+    from auvsym.verify import check_gains
+
+    progress = StageProgress(enabled=not args.quiet)
+    try:
+        res = check_gains(problem, samples=args.check_samples, progress=progress)
+        return res.to_dict(), "auvsym.verify.check_gains" + (
+            f" (samples {args.check_samples})" if args.check_samples else "")
+    except ConfigError:
+        raise
+    except Exception as exc:  # noqa: BLE001 -- no certified radius, the study still runs
+        return None, f"auvsym.verify.check_gains failed: {type(exc).__name__}: {exc}"
+    finally:
+        progress.close()
+
+
+def _run(args) -> int:
+    from auvsym._io import check_outputs, staged_dir
+    from auvsym.cli.simulate import read_check_json
+    from auvsym.sim.montecarlo import Engine, KernelSettings, ProblemSource, problem_for
+    from auvsym.sim.roa import run_roa, write_outputs
+
+    check_outputs(dirs=[("--out", args.out)],
+                  inputs=[("config file", args.config), ("--check-json", args.check_json)])
+    if args.check_json:
+        args.check_data = read_check_json(args.check_json)
+    source = ProblemSource.of(args.config)
+    problem = problem_for(source)
+    if not problem.is_rise_nn:
+        raise ConfigError(f"roa: the radius of Theorem 2 is defined for the `rise_nn` "
+                          f"controller; controller.type is `{problem.controller.name}`")
+    settings = KernelSettings.resolve(problem, args.trajectory, horizon=args.horizon,
+                                      mode=args.mode, compile=not args.no_compile)
+    if args.check_json:  # refused before the scheduler is contacted
+        load_check(args, problem)
+    with Engine(args.scheduler, args.workers, quiet=args.quiet) as engine:
+        check, check_source = load_check(args, problem)  # the cluster is up meanwhile
+        result = run_roa(source, engine, settings, samples=args.samples, radii=args.radii,
+                         seed=args.seed, check=check, check_source=check_source,
+                         batch=args.batch)
+    out = Path(args.out)
+    with staged_dir(out) as stage:
+        write_outputs(stage, result)
+    print_table(result, out)
+    for c in result["contradictions"]:
+        print(f"auvsym: CONTRADICTION: run {c['run_index']} at radius {c['radius']:.6g} (seed "
+              f"{c['seed']}, s = {c['s']:.6g}, eta(0) = {_vec(c['eta0'])}, nu(0) = "
+              f"{_vec(c['nu0'])}): {'; '.join(c['reasons'])}", file=sys.stderr)
+    for c in result["unresolved"]:
+        print(f"auvsym: warning: run {c['run_index']} at radius {c['radius']:.6g} inside the "
+              f"certified radius could not be checked (seed {c['seed']}, eta(0) = "
+              f"{_vec(c['eta0'])}, nu(0) = {_vec(c['nu0'])}): {'; '.join(c['reasons'])}",
+              file=sys.stderr)
+    for f in result["failed_tasks"]:
+        print(f"auvsym: task {f['task']} failed for good ({len(f['items'])} run(s) lost): "
+              f"{f['error']}", file=sys.stderr)
+    if result["contradictions"]:
+        n = len(result["contradictions"])
+        raise PredictionError(f"roa: {n} run(s) inside the certified radius contradict "
+                              f"Theorem 2 (see {out / 'roa.json'} `contradictions`)")
+    if result["failed_tasks"]:
+        raise IntegrationError(f"roa: {len(result['failed_tasks'])} task(s) failed for good; "
+                               f"partial results written to {out}")
+    if result["unresolved"]:
+        raise IntegrationError(f"roa: the integrator did not finish {len(result['unresolved'])} "
+                               f"run(s) inside the certified radius, so Theorem 2's prediction "
+                               f"could not be checked there (see {out / 'roa.json'} "
+                               f"`unresolved`; the loop may be too stiff for CVODES at "
+                               f"these gains: try looser simulation.rtol / atol)")
+    return 0
+
+
+def _vec(v) -> str:
+    return "[" + ", ".join(f"{float(x):.4g}" for x in v) + "]"
+
+
+def _g(v) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, str):
+        return v
+    return f"{v:.4g}"
+
+
+def print_table(result: dict, out: Path) -> None:
+    """The terminal summary of a study."""
+    st = result["settings"]
+    print(f"roa           {st['samples']} runs per radius, seed {st['seed']}, {st['mode']}, "
+          f"horizon {st['horizon']:g} s; scheduler {result['scheduler']}")
+    cert = result["certified_radius"]
+    if cert is not None:
+        print(f"  certified radius   {cert:.6g} (check-gains verdict holds, certain)")
+    else:
+        raw = result.get("uncertified_radius")
+        print("  certified radius   none (" + (result["check_source"] or "no check-gains")
+              + ")" + ("" if raw is None else
+                       f"; check-gains' radius {raw:.6g} is NOT certified"))
+    print(f"  config's own s     {result['s_config']:.6g}; smallest reachable s "
+          f"{result['s_floor']:.6g}")
+    head = ("radius", "runs", "converged", "fraction", "lower95", "worst final |e1|",
+            "tracked", "note")
+    rows = [(f"{r['radius']:.5g}", str(r["runs"]), str(r["converged"]), _g(r["fraction"]),
+             _g(r["lower95"]), _g(r["worst_final_e1"]), str(r["tracked"]), r["note"])
+            for r in result["radii"]]
+    w = [max(len(h), *(len(x[i]) for x in rows)) if rows else len(h)
+         for i, h in enumerate(head)]
+    print("  " + "  ".join(h.ljust(w[i]) for i, h in enumerate(head)).rstrip())
+    for x in rows:
+        print("  " + "  ".join(c.ljust(w[i]) for i, c in enumerate(x)).rstrip())
+    rate = result.get("runs_per_second")
+    print(f"  {sum(r['runs'] for r in result['radii'])} runs in {result['seconds']:.3g} s"
+          + (f" ({rate:.1f} runs/s)" if rate else "") + f", {result['tasks']} tasks; "
+          f"theorem-checked runs {result['theorem_checked_runs']}, contradictions "
+          f"{len(result['contradictions'])}, unresolved {len(result['unresolved'])}, failed "
+          f"tasks {len(result['failed_tasks'])}")
+    print("  converged: finished, max ||z|| <= R_op and final max |e1_i| < e1_threshold; "
+          "tracked: finished and final max |e1_i| < e1_threshold (region not required)")
+    print(f"  outputs     {out}")
