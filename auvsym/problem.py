@@ -212,6 +212,21 @@ class Problem:
             out._loops[i] = twin
         return out
 
+    def with_controller(self, controller: Controller, plant_vehicle=None) -> Problem:
+        """A copy of this problem flown by ``controller`` and, if given, with the plant on
+        another vehicle model (a model-error copy: the disturbance, current and allocation rule
+        stay the config's; the controller keeps whatever model it was built with)."""
+        out = copy.copy(self)
+        out.__dict__.pop("error_system", None)  # cached for the original plant and controller
+        out.controller = controller
+        out._loops = {}
+        if plant_vehicle is not None:
+            out.vehicle = plant_vehicle
+            out.plant = Plant(plant_vehicle, self.disturbance,
+                              current=self.config.disturbance.current,
+                              allocation=self.config.simulation.allocation)
+        return out
+
     def closed_loop(self, index: int = 0) -> ClosedLoop:
         """The :class:`~auvsym.closed_loop.ClosedLoop` of trajectory ``index``, cached."""
         if index not in self._loops:

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["time_series", "summarize", "write_outputs", "CSV_GROUPS"]
+__all__ = ["time_series", "summarize", "write_outputs", "CSV_GROUPS", "json_default"]
 
 from scipy.integrate import trapezoid as _trapz
 
@@ -118,11 +118,12 @@ def write_outputs(outdir, result, series: dict, summary: dict) -> list[Path]:
         if key in series:
             np.savetxt(out / f"{key}.csv", series[key], delimiter=",", fmt="%.17g")
             names.append(f"{key}.csv")
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default))
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=json_default))
     return [out / n for n in [*names, "summary.json"]]
 
 
-def _json_default(o):
+def json_default(o):
+    """``json.dumps`` default for numpy values and paths."""
     if isinstance(o, np.ndarray):
         return o.tolist()
     if isinstance(o, (np.floating, np.integer, np.bool_)):

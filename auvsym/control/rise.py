@@ -1,0 +1,174 @@
+"""RISE without the network: the law (19)-(20) of Fischer, Bhasin and Dixon with f_d_hat = 0.
+
+``tau = mu = (k_s + 1)(e2 - e2(0)) + v``, ``v_dot = (k_s + 1) alpha e2 + beta sgn(e2)``,
+``v(0) = 0``, with ``e2 = J(eta)^-1 (k1 e1 + eta_d_dot) - nu`` (8), (9). It is the paper's law
+with the feedforward network removed, so a comparison against ``rise_nn`` isolates what the
+network adds. (The University of Florida MIL ``rise_6dof`` controller is the same structure
+without the network; it integrates v by the trapezoidal rule, here the state is integrated by
+the simulator, or by explicit Euler in the sampled loop, as for ``rise_nn``.)
+
+Gains: by default the config's ``gains`` section (the numbers ``rise_nn`` flies), so the two
+rows of a comparison differ by the network only. ``controller.settings`` may override any of
+``k1``, ``ks``, ``alpha``, ``beta`` (a number or 6).
+
+The module also holds what the other baselines share: the validation of a controller's
+settings (:func:`validated_settings`, :func:`vector6`) and the rule every baseline's default
+gains come from (:func:`linear_part`, docs/compare.md "Gains").
+
+Config::
+
+    controller:
+      type: rise
+      settings: {}                 # or {ks: [...], beta: 0.5, ...}
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, TypeVar
+
+import casadi as ca
+import numpy as np
+from pydantic import BaseModel, ConfigDict, ValidationError
+
+from auvsym.config.errors import format_validation_error
+from auvsym.control.base import Controller, register_controller
+from auvsym.control.rise_nn import GAIN_NAMES, GAINS, gain_vector
+from auvsym.errors import ConfigError
+from auvsym.layout import Layout
+from auvsym.model import kinematics as kin
+
+__all__ = ["Rise", "RiseSettings", "LinearPart", "linear_part", "validated_settings",
+           "vector6", "from_config"]
+
+_S = TypeVar("_S", bound=BaseModel)
+
+Gain = float | list[float]
+
+
+def validated_settings(schema: type[_S], config) -> _S:
+    """``config.controller.settings`` validated by ``schema``; a ConfigError naming the key."""
+    try:
+        return schema.model_validate(dict(config.controller.settings))
+    except ValidationError as exc:
+        raise ConfigError(format_validation_error(exc, "controller.settings")) from None
+
+
+def vector6(value: Any, key: str, *, positive: bool = True) -> np.ndarray:
+    """A number or 6 numbers as a finite (6,) array (positive unless ``positive`` is False)."""
+    a = np.asarray(value, dtype=float).reshape(-1)
+    if a.size not in (1, 6) or not np.all(np.isfinite(a)):
+        raise ConfigError(f"controller.settings.{key}: expected one finite number or 6; "
+                          f"received {value!r}")
+    if positive and np.any(a <= 0):
+        raise ConfigError(f"controller.settings.{key}: must be positive; received {value!r}")
+    return np.broadcast_to(a, (6,)).copy()
+
+
+@dataclass(frozen=True)
+class LinearPart:
+    """The linear feedback inside the RISE law, per DOF (6-vectors).
+
+    Without the sign term and with J = I, (19)-(20) read
+    ``tau = kd e1_dot + kp e1 + ki int e1`` (up to the constant ``-(k_s + 1) e2(0)``) with
+    ``kd = k_s + 1``, ``kp = (k_s + 1)(k1 + alpha)``, ``ki = (k_s + 1) alpha k1``
+    (substitute ``e2 = e1_dot + k1 e1`` and ``int e2 = e1 + k1 int e1``). ``k1`` and ``alpha``
+    are kept for the rules that place poles rather than match forces.
+    """
+
+    kd: np.ndarray
+    kp: np.ndarray
+    ki: np.ndarray
+    k1: np.ndarray
+    alpha: np.ndarray
+
+
+def linear_part(gains: dict[str, np.ndarray]) -> LinearPart:
+    """:class:`LinearPart` of the RISE gains ``gains`` (k1, ks, alpha as 6-vectors)."""
+    k1, ks, alpha = (np.broadcast_to(np.asarray(gains[k], float), (6,)) for k in
+                     ("k1", "ks", "alpha"))
+    kd = ks + 1.0
+    return LinearPart(kd=kd, kp=kd * (k1 + alpha), ki=kd * alpha * k1, k1=k1.copy(),
+                      alpha=alpha.copy())
+
+
+class RiseSettings(BaseModel):
+    """``controller.settings`` of ``rise``: optional overrides of the config's gains."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    k1: Gain | None = None
+    ks: Gain | None = None
+    alpha: Gain | None = None
+    beta: Gain | None = None
+
+
+class Rise(Controller):
+    """RISE feedback (19), (20) without the network: ``tau = (k_s + 1)(e2 - e2(0)) + v``.
+
+    Parameters
+    ----------
+    gains : mapping
+        k1, ks, alpha, beta (numbers or 6-vectors).
+    cos_min : float
+        Pitch singularity guard used when e2(0) is captured.
+
+    Attributes
+    ----------
+    state_layout : Layout
+        ``v`` (6), the integral term of (20).
+    param_layout : Layout
+        ``k1``, ``ks``, ``alpha``, ``beta``, ``e2_0`` (6 each), the layout of ``rise_nn``.
+    """
+
+    name = "rise"
+    state_layout = Layout("rise.state", [("v", 6, "RISE integral term of (20)")])
+    param_layout = Layout("rise.params", [
+        *((f.name, f.shape, f.description) for f in GAINS),
+        ("e2_0", 6, "e2(0), captured from the first measurement (19)"),
+    ])
+
+    def __init__(self, gains, cos_min: float = kin.COS_MIN_DEFAULT):
+        self.gains = {k: np.broadcast_to(np.asarray(gains[k], float), (6,)).copy()
+                      for k in GAIN_NAMES}
+        self.cos_min = float(cos_min)
+
+    def expressions(self, eta, nu, jet, x_c, p_c):
+        lay = self.param_layout
+        k1, ks, alpha, beta, e2_0 = (lay.get(p_c, k) for k in (*GAIN_NAMES, "e2_0"))
+        e1 = jet[:, 0] - eta
+        e2 = ca.mtimes(kin.J_inv_function()(eta), k1 * e1 + jet[:, 1]) - nu
+        v = self.state_layout.get(x_c, "v")
+        tau = (ks + 1) * (e2 - e2_0) + v
+        v_dot = (ks + 1) * alpha * e2 + beta * ca.sign(e2)
+        return tau, v_dot, e1, e2
+
+    def initial_state(self) -> np.ndarray:
+        return np.zeros(6)
+
+    def parameters(self, eta0, nu0, jet0, overrides: dict | None = None) -> np.ndarray:
+        gains = {**self.gains, **(overrides or {})}
+        g = gain_vector(gains)
+        eta0 = np.asarray(eta0, float).reshape(6)
+        jet0 = np.asarray(jet0, float)
+        kin.check_pitch(eta0, self.cos_min, "initial_state.eta")
+        k1 = GAINS.get(g, "k1")
+        e2_0 = kin.J_inv(eta0, self.cos_min) @ (k1 * (jet0[:, 0] - eta0) + jet0[:, 1]) - \
+            np.asarray(nu0, float).reshape(6)
+        return np.concatenate([g, e2_0])
+
+    def describe(self) -> dict:
+        return {**super().describe(), "gains": {k: v.tolist() for k, v in self.gains.items()}}
+
+
+def from_config(config) -> Rise:
+    """``rise`` with the config's ``gains``, overridden by ``controller.settings``."""
+    s = validated_settings(RiseSettings, config)
+    gains = config.gains.as_arrays()
+    for key in GAIN_NAMES:
+        value = getattr(s, key)
+        if value is not None:
+            gains[key] = vector6(value, key)
+    return Rise(gains, cos_min=config.region.cos_min)
+
+
+register_controller("rise", from_config)
