@@ -32,14 +32,16 @@ from auvsym.verify.sampling import (
     Evaluator,
     SupEstimate,
     _split,
+    chunk_for,
     estimate_sup,
     local_max,
+    local_objective,
     local_problem,
     sample_domain,
 )
 
 from auvsym.control import network as nn
-from auvsym.control.rise_nn import gain_vector
+from auvsym.control.rise_nn import GAINS, gain_vector
 from auvsym.model import kinematics as kin
 
 __all__ = ["BoundSettings", "BoundContext", "Certified", "Member", "over_set", "TrajectorySups",
@@ -121,6 +123,17 @@ class _Builder:
         while "__" in safe:
             safe = safe.replace("__", "_")
         return ca.Function(safe or "f", [self.t, self.p, *extra_syms], [out])
+
+
+#: Size of the gain vector [k1, ks, alpha, beta] (auvsym.control.rise_nn.GAINS).
+GAINS_SIZE = GAINS.size
+
+
+def _gains_block(ctx: BoundContext) -> Block:
+    """The gains as a fixed input of the sampled functions. As an input rather than a constant
+    folded into the graph, a function is the same for every set of gains, so the compiled
+    library of the first pass serves the suggested-gains pass (and every design candidate)."""
+    return Block.fixed("gains", np.asarray(gain_vector(ctx.gains), float).ravel())
 
 
 def _z_syms():
@@ -282,9 +295,14 @@ def trajectory_sups(ctx: BoundContext) -> TrajectorySups:
         series["gamma_d"] = nn.gamma_d(jet)
         series["gamma_d_dot"] = nn.gamma_d_dot(jet)
         series["gamma_d_ddot"] = ca.vertcat(0, jet[:, 2], jet[:, 3], jet[:, 4])
-        for salt, (name, ex) in enumerate(series.items()):
-            F = b.fn(name, [], ex)
-            blocks = b.time_blocks()
+        fns = {name: b.fn(name, [], ex) for name, ex in series.items()}
+        blocks = b.time_blocks()
+        # every map and local objective of this trajectory, compiled side by side
+        dom = Domain(tuple(blocks))
+        ctx.evaluator.prepare([(F, chunk_for(settings.samples)) for F in fns.values()],
+                              [local_objective(F, dom) for F in fns.values()]
+                              if settings.multistart > 0 and dom.free else [])
+        for salt, (name, F) in enumerate(fns.items()):
             est = _est(ctx, F, blocks, 100 + salt, multistart=min(settings.multistart, 3))
             cert = _certify(F, blocks, settings)
             members.setdefault(name, []).append(
@@ -477,18 +495,19 @@ def estimate_n_d(ctx: BoundContext, _shared: None, *, name: str, order: int,
     R = problem.region.R_op
     rdm = problem.region.r_dot_max
     es = problem.error_system
-    g = ca.DM(gain_vector(ctx.gains))
     out = []
     for traj in problem.trajectories:
         b = _Builder(problem, traj)
         z = _z_syms()
         rd = ca.SX.sym("r_dot", 6)
+        g = ca.SX.sym("gains", GAINS_SIZE)  # an input, not a constant: see _gains_block
         outs = es.N_d_function(b.t, z[0:6], z[6:12], z[12:18], rd, b.jet, g)
-        F = b.fn(name, [z, rd], outs[order])
+        F = b.fn(name, [z, rd, g], outs[order])
         fd = es.f_d_function(b.jet)[1 + order]
-        blocks = [*b.time_blocks(), Block.ball("z", 18, R), Block.ball("r_dot", 6, rdm)]
+        blocks = [*b.time_blocks(), Block.ball("z", 18, R), Block.ball("r_dot", 6, rdm),
+                  _gains_block(ctx)]
         if order == 0:
-            blocks[-1] = Block.fixed("r_dot", np.zeros(6))
+            blocks[3] = Block.fixed("r_dot", np.zeros(6))
         est = _est(ctx, F, blocks, salt)
         # dominant term at the argmax: the trajectory part f_d^(k) or the disturbance part
         Ffd = ca.Function("fd", [b.t, b.p], [fd])
@@ -545,10 +564,27 @@ class NBClosedForms(NamedTuple):
     note: dict[str, str]
 
 
+def _prepare_weight_sups(ctx: BoundContext) -> None:
+    """Compile the sampled maps and local objectives of zeta2, zeta4, zeta5 on every
+    trajectory side by side, before their estimators ask for them one after the other."""
+    from auvsym.verify import weight_sups
+
+    maps, objs = [], []
+    for traj in ctx.problem.trajectories:
+        b = _Builder(ctx.problem, traj)
+        for name in weight_sups.ZETA_NAMES:
+            F, blocks = weight_sups.nn_function(ctx.problem, b, name)
+            maps.append((F, chunk_for(ctx.settings.samples)))
+            if ctx.settings.multistart > 0:
+                objs.append(local_objective(F, Domain(tuple(blocks))))
+    ctx.evaluator.prepare(maps, objs)
+
+
 def n_b_closed_forms(ctx: BoundContext) -> NBClosedForms:
     """zeta2 (N_B), zeta4 + zeta5 ||e2|| (N_B_dot): closed forms through the weight radii,
     the logistic's derivative bounds and the trajectory stage's sups of gamma_d^(k)."""
     problem = ctx.problem
+    _prepare_weight_sups(ctx)
     sups: TrajectorySups = ctx.shared[TRAJECTORY_STAGE]
     c = problem.controller
     sW, sV = math.sqrt(c.W_B), math.sqrt(c.V_B)
@@ -654,7 +690,6 @@ def estimate_rho(ctx: BoundContext, _shared: None) -> RhoEstimate:
     R = problem.region.R_op
     es = problem.error_system
     c = problem.controller
-    g = ca.DM(gain_vector(gains))
     s_grid = R * np.linspace(1.0 / settings.rho_points, 1.0, settings.rho_points)
     vals = np.zeros_like(s_grid)
     dominant = ""
@@ -665,11 +700,17 @@ def estimate_rho(ctx: BoundContext, _shared: None) -> RhoEstimate:
         W = ca.SX.sym("W", c.n_W)
         V = ca.SX.sym("V", c.n_V)
         Wm, Vm = ca.reshape(W, *c.W_shape), ca.reshape(V, *c.V_shape)
+        g = ca.SX.sym("gains", GAINS_SIZE)
         Nt = es.N_tilde_function(z[0:6], z[6:12], z[12:18], Wm, Vm, b.jet, g)
         ratio = Nt / ca.sqrt(ca.sumsqr(z) + 1e-300)
-        F = b.fn("rho", [z, W, V], ratio)
-        blocks = [*b.time_blocks(), Block.ball("z", 18, R), *_weight_blocks(problem)]
+        F = b.fn("rho", [z, W, V, g], ratio)
+        blocks = [*b.time_blocks(), Block.ball("z", 18, R), *_weight_blocks(problem),
+                  _gains_block(ctx)]
         n = settings.samples
+        # the map and the local objective (the same for every ball radius) side by side
+        ctx.evaluator.prepare([(F, chunk_for(n))],
+                              [local_objective(F, Domain(tuple(blocks)))]
+                              if settings.multistart > 0 else [])
         cols = sample_domain(Domain(tuple(blocks)), n, rng)
         d = rng.normal(size=(18, n))
         d /= np.linalg.norm(d, axis=0)

@@ -13,7 +13,7 @@ reported with method ``estimate`` and where it was found. How functions are eval
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, cast
 
@@ -137,6 +137,16 @@ class _Buffered:
         return self.outs[0]
 
 
+def chunk_for(n: int, chunk: int = 8192) -> int:
+    """The map size that evaluates ``n`` samples: ``chunk``, or below one chunk the smallest
+    power of two >= n (at least 1024), padded. Few compiled sizes then serve every call,
+    instead of one library per sample count; padding to the full chunk measured slower (the
+    extra evaluations cost more than the saved compiles)."""
+    if n >= chunk:
+        return chunk
+    return max(1024, 1 << (n - 1).bit_length()) if n > 1024 else min(1024, chunk)
+
+
 class Evaluator:
     """Evaluation of sampled functions for one run, with that run's caches.
 
@@ -168,10 +178,34 @@ class Evaluator:
             hit = self._mapped[key] = (fm, _Buffered(fm))
         return hit
 
+    def prepare(self, maps: Sequence[tuple[ca.Function, int]],
+                objectives: Sequence[ca.Function] = ()) -> None:
+        """Compile the maps ``(F, map size)`` (sizes from :func:`chunk_for`) and the local
+        objectives that later calls will ask for, in one
+        :func:`~auvsym._casadi.compile_cache.compile_many` (the compilers run side by side);
+        a no-op without compilation or with fewer than two libraries to build."""
+        if not self.compile:
+            return
+        from auvsym._casadi.compile_cache import compile_many
+
+        todo_maps = [(F, c) for F, c in maps if (F.serialize(), c) not in self._mapped]
+        todo_objs = [f for f in objectives if f.serialize() not in self._objectives]
+        if len(todo_maps) + len(todo_objs) < 2:
+            return  # nothing to run side by side: the lazy path compiles it
+        fms = [F.map(c) for F, c in todo_maps]
+        jobs = [([fm], f"verify_{fm.name()}") for fm in fms] + \
+            [([f], f"verify_{f.name()}") for f in todo_objs]
+        libs = compile_many(jobs)
+        for (F, c), fm, lib in zip(todo_maps, fms, libs[: len(fms)], strict=True):
+            fn = lib.functions[fm.name()]
+            self._mapped[(F.serialize(), c)] = (fn, _Buffered(fn))
+        for f, lib in zip(todo_objs, libs[len(fms):], strict=True):
+            self._objectives[f.serialize()] = lib.functions[f.name()]
+
     def evaluate(self, F: ca.Function, cols: list[np.ndarray], chunk: int = 8192) -> np.ndarray:
         """F at every sample (one mapped call per chunk): array (m, n)."""
         n = cols[0].shape[1]
-        chunk = min(chunk, n)
+        chunk = chunk_for(n, chunk)
         _, call = self.mapped(F, chunk)
         m = F.nnz_out(0)
         out = np.empty((m, n))
@@ -196,21 +230,34 @@ class Evaluator:
 
 
 def _local_problem(F: ca.Function, domain: Domain, weights: np.ndarray | None):
-    """obj(theta) = -sum w_i F_i^2 and its gradient over the free blocks, as one Function."""
-    syms: list[Any] = []  # CasADi symbols and values
+    """obj(theta, fixed) = -sum w_i F_i^2 and its gradient over the free blocks ``theta``, as
+    one Function. The fixed blocks' values are the second input, not constants folded into the
+    graph, so one compiled objective serves every value of them (e.g. every set of gains)."""
+    syms: list[Any] = []
+    fixed: list[Any] = []
     args: list[Any] = []
     for b in domain.blocks:
-        if b.kind == "fixed":
-            args.append(ca.DM(cast(np.ndarray, b.value)))
-        else:
-            s = ca.SX.sym(b.name, b.size)
-            syms.append(s)
-            args.append(s)
+        s = ca.SX.sym(b.name, b.size)
+        args.append(s)
+        (fixed if b.kind == "fixed" else syms).append(s)
     theta = ca.vertcat(*syms)
+    fix = ca.vertcat(*fixed) if fixed else ca.SX(0, 1)
     y = F(*args)
     w = ca.DM.ones(y.shape[0]) if weights is None else ca.DM(weights)
     obj = -ca.sum1(w * y**2)
-    return ca.Function("obj", [theta], [obj, ca.gradient(obj, theta)])
+    return ca.Function("obj", [theta, fix], [obj, ca.gradient(obj, theta)])
+
+
+def local_objective(F: ca.Function, domain: Domain,
+                    weights: np.ndarray | None = None) -> ca.Function:
+    """The Function :func:`local_problem` compiles for (F, domain, weights): what
+    :meth:`Evaluator.prepare` takes to build it ahead of time."""
+    return _local_problem(F, domain, weights)
+
+
+def _fixed_values(domain: Domain) -> np.ndarray:
+    vals = [np.asarray(b.value, float).ravel() for b in domain.blocks if b.kind == "fixed"]
+    return np.concatenate(vals) if vals else np.zeros(0)
 
 
 def _split(theta: np.ndarray, domain: Domain) -> list[np.ndarray]:
@@ -330,6 +377,8 @@ def local_problem(F: ca.Function, domain: Domain, weights: np.ndarray | None = N
     compiling :class:`Evaluator`); a callable ``x -> (objective, gradient)`` on numpy arrays."""
     evaluator = Evaluator() if evaluator is None else evaluator
     b = _Buffered(evaluator.objective(_local_problem(F, domain, weights)))
+    if b.ins[1].size:
+        b.ins[1][:] = _fixed_values(domain)
 
     def objf(x):
         b.ins[0][:] = x
@@ -378,6 +427,10 @@ def estimate_sup(F: ca.Function, domain: Domain, *, samples: int, seed: int = 0,
     """
     t0 = time.perf_counter()
     evaluator = Evaluator() if evaluator is None else evaluator
+    local = multistart > 0 and bool(domain.free)
+    # the map and the local objective compile side by side
+    evaluator.prepare([(F, chunk_for(samples, chunk))],
+                      [_local_problem(F, domain, weights)] if local else [])
     rng = np.random.default_rng(seed)
     cols = sample_domain(domain, samples, rng)
     Y = evaluator.evaluate(F, cols, chunk)
@@ -390,7 +443,7 @@ def estimate_sup(F: ca.Function, domain: Domain, *, samples: int, seed: int = 0,
     best_val = float(nrm[best_i])
     best_x = [c[:, best_i] for c in cols]
     runs = 0
-    if multistart > 0 and domain.free:
+    if local:
         objf = local_problem(F, domain, weights, evaluator)
         n_free = sum(b.size for b in domain.free)
         for i in order[:multistart]:
