@@ -293,7 +293,7 @@ def design(config_path: str | Path, *, samples: int = 2000, seed: int = 0,
     from auvsym.verify import check_gains
 
     from auvsym.config import schema
-    from auvsym.errors import UsageError
+    from auvsym.errors import AuvsymError, UsageError
     from auvsym.problem import build_problem
 
     if not all(0 < f < 1 for f in lambda_fractions):
@@ -375,9 +375,14 @@ def design(config_path: str | Path, *, samples: int = 2000, seed: int = 0,
         vdata = _variant(data, k1=cand["k1"], alpha=cand["alpha"], beta=cand["beta"],
                          ks=cand["ks"], g1=cand["Gamma1"], g2=cand["Gamma2"], W_B=W_B,
                          V_B=V_B, R_op=cand["R_op"])
-        vp = _build(vdata, base_dir)
         say(f"  checking k_s = {cand['ks']:.4g} with check-gains")
-        out = check_gains(vp, samples=verify_samples, seed=seed).to_dict()
+        try:
+            vp = _build(vdata, base_dir)
+            out = check_gains(vp, samples=verify_samples, seed=seed).to_dict()
+        except AuvsymError as exc:  # e.g. the certified pitch range reaches cos_min
+            cand["check"] = {"verdict": "error", "certain": False, "failing": [],
+                             "error": str(exc)}
+            continue
         if out["verdict"] == "holds" and out["certain"]:
             res.feasible, res.chosen, res.config, res.check = True, cand, vdata, out
             res.chosen["region_of_attraction_radius"] = out["choices"][
