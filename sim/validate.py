@@ -31,6 +31,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.integrate import cumulative_trapezoid
 
+from auvsym.analysis.ideal_weights import fit_output_layer, gammas, logistic
+
 __all__ = ["E1_THRESHOLD", "FINAL_WINDOW", "validate", "ideal_weights"]
 
 #: Default e1 -> 0 threshold on max |e1_i| over the final window [m or rad] (docs/simulate.md).
@@ -41,20 +43,9 @@ FINAL_WINDOW = 0.1
 V_RTOL = 1e-3
 
 
-def _logistic(x):
-    return 0.5 * (1.0 + np.tanh(0.5 * x))
-
-
-def _gammas(jet):
-    n = jet.shape[0]
-    one = np.ones((n, 1))
-    gam = np.hstack([one, jet[:, :, 0], jet[:, :, 1], jet[:, :, 2]])
-    gam_dot = np.hstack([0 * one, jet[:, :, 1], jet[:, :, 2], jet[:, :, 3]])
-    return gam, gam_dot
-
-
 def ideal_weights(problem, jet):
-    """Ideal weights (W, V) for the P and V checks: V = V_hat(0), W by least squares.
+    """Ideal weights (W, V) for the P and V checks: V = V_hat(0), W by least squares
+    (:func:`auvsym.analysis.ideal_weights.fit_output_layer`).
 
     Parameters
     ----------
@@ -66,14 +57,8 @@ def ideal_weights(problem, jet):
     -------
     W : ndarray (N2 + 1, 6), V : ndarray (19, N2), residual_rms : float
     """
-    V = np.asarray(problem.V_hat0, float)
-    fdf = problem.error_system.f_d_function.map(jet.shape[0])
-    fd = np.asarray(fdf(np.hstack(list(jet)))[0], float).T  # (N, 6)
-    gam, _ = _gammas(jet)
-    sig = np.hstack([np.ones((jet.shape[0], 1)), _logistic(gam @ V)])
-    W, *_ = np.linalg.lstsq(sig, fd, rcond=None)
-    res = fd - sig @ W
-    return W, V, float(np.sqrt(np.mean(res**2)))
+    fit = fit_output_layer(problem, jet)
+    return fit.W, fit.V, fit.residual_rms
 
 
 def _row(check, realized, predicted, holds, note, predicted_by_theorem=True, method=None):
@@ -334,7 +319,7 @@ def _lyapunov(prob, cl, series, beta2: float):
     c = prob.controller
     jet = cl.trajectory.evaluate(t, cl.param_layout.get(cl.p, "trajectory"))
     Wi, Vi, fit_rms = ideal_weights(prob, jet)
-    gam, gam_dot = _gammas(jet)
+    gam, gam_dot = gammas(jet)
     Wh = cl.state_layout.get(X, "controller.W_hat")
     Vh = cl.state_layout.get(X, "controller.V_hat")
     gains = prob.gains
@@ -342,7 +327,7 @@ def _lyapunov(prob, cl, series, beta2: float):
     e1, e2, r = series["e1"], series["e2"], series["r"]
     N_d, N_B = series["N_d"], series["N_B"]
     Wt, Vt = Wi[None] - Wh, Vi[None] - Vh
-    s = _logistic(np.einsum("nij,ni->nj", Vh, gam))
+    s = logistic(np.einsum("nij,ni->nj", Vh, gam))
     dsig = s * (1 - s)  # (n, N2): sigma' = [0; diag(dsig)]
 
     def wsv(Wm, Vm):

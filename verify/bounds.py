@@ -580,6 +580,16 @@ def _prepare_weight_sups(ctx: BoundContext) -> None:
     ctx.evaluator.prepare(maps, objs)
 
 
+def zeta5_terms(kl1: float, kl2: float, W_B: float, V_B: float, g0: float,
+                g1: float) -> tuple[float, float, float]:
+    """The three terms of zeta5's closed form (docs/check-gains.md), with ``kl_i`` =
+    kappa_i lambda_max(Gamma_i): the W_hat update, the V_hat update, sigma' moving with V_hat.
+    Linear in kl1 and kl2 (the design search uses that)."""
+    d1, d2 = nn.LOGISTIC_D1_MAX, nn.LOGISTIC_D2_MAX
+    return (kl1 * d1**2 * V_B * g1**2, kl2 * d1**2 * W_B * g1**2,
+            kl2 * d2 * d1 * W_B * math.sqrt(V_B) * g1**2 * g0)
+
+
 def n_b_closed_forms(ctx: BoundContext) -> NBClosedForms:
     """zeta2 (N_B), zeta4 + zeta5 ||e2|| (N_B_dot): closed forms through the weight radii,
     the logistic's derivative bounds and the trajectory stage's sups of gamma_d^(k)."""
@@ -602,9 +612,7 @@ def n_b_closed_forms(ctx: BoundContext) -> NBClosedForms:
     t4a = d1 * sW * sV * g2
     t4b = d2 * sW * c.V_B * g1**2
     b4 = t4a + t4b
-    t5a = k1 * l1 * d1**2 * c.V_B * g1**2
-    t5b = k2 * l2 * d1**2 * c.W_B * g1**2
-    t5c = k2 * l2 * d2 * d1 * c.W_B * sV * g1**2 * g0
+    t5a, t5b, t5c = zeta5_terms(k1 * l1, k2 * l2, c.W_B, c.V_B, g0, g1)
     b5 = t5a + t5b + t5c
     dom4 = "sqrt(W_B) sqrt(V_B) sup||gamma_d_ddot|| / 4" if t4a >= t4b else \
         "sqrt(W_B) V_B sup||gamma_d_dot||^2 / (6 sqrt 3)"
@@ -783,10 +791,15 @@ def update_law_constant(problem, g1: float, g01: float) -> float:
     c = problem.controller
     k1, l1 = _kappa(c.Gamma1)
     k2, l2 = _kappa(c.Gamma2)
+    return update_law_coefficient(k1 * l1, k2 * l2, c.W_B, c.V_B, c.W_shape[0] - 1, g1, g01)
+
+
+def update_law_coefficient(kl1: float, kl2: float, W_B: float, V_B: float, n2: int,
+                           g1: float, g01: float) -> float:
+    """c_u of :func:`update_law_constant` from its pieces, ``kl_i`` = kappa_i
+    lambda_max(Gamma_i) (linear in them: the design search uses that)."""
     d1 = nn.LOGISTIC_D1_MAX
-    n2 = c.W_shape[0] - 1
-    return (k1 * l1 * d1 * math.sqrt(c.V_B) * math.sqrt(n2 + 1) * g1 +
-            k2 * l2 * d1 * d1 * c.W_B * g01)
+    return kl1 * d1 * math.sqrt(V_B) * math.sqrt(n2 + 1) * g1 + kl2 * d1 * d1 * W_B * g01
 
 
 def _rho_parts(ctx: BoundContext, traj, s_grid) -> RhoBoundParts:

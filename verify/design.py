@@ -45,11 +45,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from auvsym.verify.bounds import BoundSettings, update_law_constant
+from auvsym.verify.bounds import (
+    BoundSettings,
+    update_law_coefficient,
+    update_law_constant,
+    zeta5_terms,
+)
 from auvsym.verify.conditions import initial_y
 from auvsym.verify.registry import estimate_bounds
 
-from auvsym.control import network as nn
 from auvsym.model import kinematics as kin
 
 __all__ = ["DesignResult", "design", "s_required_lower_bound", "fit_ideal_weights"]
@@ -152,29 +156,23 @@ def s_required_lower_bound(problem) -> tuple[float, list[dict]]:
 
 
 def fit_ideal_weights(problem, n_times: int = 2001) -> dict:
-    """Ideal weights for Property 3: V = V_hat(0), W by least squares of the output layer on f_d
-    sampled over every trajectory (t grid, nominal parameters); the residual eps reported."""
-    V = np.asarray(problem.V_hat0, float)
-    sig_rows, fd_rows = [], []
-    es = problem.error_system
+    """Ideal weights for Property 3 (:func:`auvsym.analysis.ideal_weights.fit_output_layer`)
+    fitted on f_d sampled over every trajectory (t grid, nominal parameters); the residual eps
+    reported."""
+    from auvsym.analysis.ideal_weights import fit_output_layer
+
+    parts = []
     for traj in problem.trajectories:
         ts = np.linspace(0.0, traj.horizon, n_times)
         F = traj.jet_function.map(n_times)
         jets = np.asarray(F(ts, np.repeat(np.reshape(traj.nominal_vector, (-1, 1)), n_times,
-                                          axis=1)))
-        fd = np.asarray(es.f_d_function.map(n_times)(jets)[0], float).T
-        gam = np.vstack([np.ones((1, n_times)), jets[:, 0:n_times * 5:5],
-                         jets[:, 1:n_times * 5:5], jets[:, 2:n_times * 5:5]])
-        x = V.T @ gam
-        sig = np.vstack([np.ones((1, n_times)), 0.5 * (1 + np.tanh(0.5 * x))]).T
-        sig_rows.append(sig)
-        fd_rows.append(fd)
-    S, Fd = np.vstack(sig_rows), np.vstack(fd_rows)
-    W, *_ = np.linalg.lstsq(S, Fd, rcond=None)
-    res = Fd - S @ W
-    return {"W": W, "V": V, "W_norm2": float(np.sum(W**2)), "V_norm2": float(np.sum(V**2)),
-            "eps_rms": float(np.sqrt(np.mean(res**2))), "eps_max": float(np.max(np.abs(res))),
-            "f_d_rms": float(np.sqrt(np.mean(Fd**2))),
+                                          axis=1)))  # (6, 5 n): column j*5 + k
+        parts.append(jets.reshape(6, n_times, 5).transpose(1, 0, 2))
+    fit = fit_output_layer(problem, np.concatenate(parts))
+    return {"W": fit.W, "V": fit.V, "W_norm2": float(np.sum(fit.W**2)),
+            "V_norm2": float(np.sum(fit.V**2)), "eps_rms": fit.residual_rms,
+            "eps_max": float(np.max(np.abs(fit.residual))),
+            "f_d_rms": float(np.sqrt(np.mean(fit.f_d**2))),
             "method": "V = V_hat(0); W by least squares on f_d over the trajectory set "
                       f"({n_times} times per trajectory, nominal parameters)"}
 
@@ -210,11 +208,8 @@ def _closed_form_pieces(problem, bounds) -> dict:
 
 def _zeta5_coefficients(cf: dict) -> tuple[float, float]:
     """zeta5 = a1 gamma1 + a2 gamma2 for Gamma_i = gamma_i I (kappa = 1)."""
-    d1, d2 = nn.LOGISTIC_D1_MAX, nn.LOGISTIC_D2_MAX
-    a1 = d1**2 * cf["V_B"] * cf["g1"] ** 2
-    a2 = d1**2 * cf["W_B"] * cf["g1"] ** 2 + d2 * d1 * cf["W_B"] * math.sqrt(cf["V_B"]) * \
-        cf["g1"] ** 2 * cf["g0"]
-    return a1, a2
+    args = (cf["W_B"], cf["V_B"], cf["g0"], cf["g1"])
+    return sum(zeta5_terms(1.0, 0.0, *args)), sum(zeta5_terms(0.0, 1.0, *args))
 
 
 def _evaluate(problem, bounds, *, k1: float, lam: float, R: float, factor: float,
@@ -265,11 +260,10 @@ def _evaluate(problem, bounds, *, k1: float, lam: float, R: float, factor: float
 
 
 def update_law_constant_scalar(problem, cf: dict, g1: float, g2: float) -> float:
-    """c_u of :func:`~auvsym.verify.bounds.update_law_constant` for Gamma_i = gamma_i I."""
-    d1 = nn.LOGISTIC_D1_MAX
-    n2 = problem.controller.W_shape[0] - 1
-    return (g1 * d1 * math.sqrt(cf["V_B"]) * math.sqrt(n2 + 1) * cf["g1"] +
-            g2 * d1 * d1 * cf["W_B"] * cf["g0"] * cf["g1"])
+    """c_u (:func:`~auvsym.verify.bounds.update_law_coefficient`) for Gamma_i = gamma_i I."""
+    return update_law_coefficient(g1, g2, cf["W_B"], cf["V_B"],
+                                  problem.controller.W_shape[0] - 1, cf["g1"],
+                                  cf["g0"] * cf["g1"])
 
 
 def _y0(problem, bounds, e2, e2_dot, e1, alpha, beta, g1, g2, W0, V0) -> float:
