@@ -25,6 +25,7 @@ from typing import Any, NamedTuple, cast
 
 import casadi as ca
 import numpy as np
+from auvsym.verify import lift
 from auvsym.verify.figures import Curve, Figure
 from auvsym.verify.sampling import (
     Block,
@@ -93,11 +94,14 @@ class BoundContext:
 
 
 class Certified(NamedTuple):
-    """A certified sup of ``||F||`` (None when not available) and per-component maxima."""
+    """A certified sup of ``||F||`` (None when not available) and per-component maxima, and
+    the times it holds for (``t_domain``: :data:`~auvsym.verify.lift.ALL_TIME` when the
+    sinusoids of t were lifted to angles, else the sampled horizon [0, T])."""
 
     upper: float | None
     components: np.ndarray | None
     method: str
+    t_domain: str = ""
 
 
 # ---------------------------------------------------------------------- function builders
@@ -111,6 +115,7 @@ class _Builder:
         self.t = ca.SX.sym("t")
         self.p = ca.SX.sym("p", traj.n_parameters)
         self.jet = traj.jet_expr(self.t, self.p)
+        self._frequencies: list[float] | None = None
 
     def time_blocks(self):
         tr = self.traj
@@ -118,11 +123,34 @@ class _Builder:
                 Block.interval("p", tr.box[:, 0] if tr.n_parameters else [],
                                tr.box[:, 1] if tr.n_parameters else [])]
 
+    @property
+    def frequencies(self) -> list[float]:
+        """The frequencies of the sinusoids of t in this trajectory's jet (their angles are
+        the ones a branch and bound bisects)."""
+        if self._frequencies is None:
+            jet_fn = ca.Function("jet", [self.t, self.p], [self.jet])
+            self._frequencies = [f for g in lift.lift_time(jet_fn, 0).groups
+                                 for f in g.frequencies]
+        return self._frequencies
+
+    def certify(self, F, blocks, settings: BoundSettings, **kw) -> Certified:
+        """:func:`_certify` with this trajectory's angles the ones bisected."""
+        return _certify(F, blocks, settings, split_frequencies=self.frequencies, **kw)
+
     def fn(self, name, extra_syms, out):
         safe = "".join(ch if ch.isalnum() else "_" for ch in name).strip("_")
         while "__" in safe:
             safe = safe.replace("__", "_")
         return ca.Function(safe or "f", [self.t, self.p, *extra_syms], [out])
+
+
+def _horizon(traj) -> str:
+    return lift.horizon_domain(traj.horizon)
+
+
+def _set_horizon(problem) -> str:
+    """[0, T] over the trajectory set (the horizons that are sampled)."""
+    return joint_domain([_horizon(tr) for tr in problem.trajectories])
 
 
 #: Size of the gain vector [k1, ks, alpha, beta] (auvsym.control.rise_nn.GAINS).
@@ -147,18 +175,45 @@ def _est(ctx: BoundContext, F, blocks, salt, **kw) -> SupEstimate:
                         evaluator=ctx.evaluator, **kw)
 
 
+def lift_blocks(F, blocks, split_frequencies: list[float] | None = None
+                ) -> tuple[Any, list[Block], tuple[int, ...] | None, str]:
+    """F and its blocks for every t >= 0 when the first block is time and F's sinusoids of t
+    lift to angles (:func:`~auvsym.verify.lift.lift_time`): (lifted F, blocks with the angle
+    block in place of t, the angles worth splitting, ``t >= 0``); otherwise F and its blocks
+    unchanged, None and the horizon's domain [0, T] (or ``t >= 0`` when no block is time).
+    ``split_frequencies``: the frequencies whose angles are worth bisecting (the desired
+    trajectory's, :attr:`_Builder.frequencies`); the others (a disturbance's noise) enter as
+    whole circles, where a sum of independent sinusoids already attains its interval bound."""
+    if not blocks or blocks[0].name != "t":
+        return F, list(blocks), None, lift.ALL_TIME
+    T = float(cast(np.ndarray, blocks[0].hi)[0])
+    lifted = lift.lift_time(F, 0, split_frequencies)
+    if not lifted.all_time:
+        return F, list(blocks), None, lift.horizon_domain(T)
+    k = lifted.n_angles
+    angles = Block.interval("angles", np.zeros(k), np.full(k, 2 * math.pi))
+    return lifted.function, [angles, *blocks[1:]], lifted.split, lift.ALL_TIME
+
+
 def _certify(F, blocks, settings: BoundSettings, split_names=("t", "p"),
-             components=True) -> Certified:
-    """Certified sup of ||F|| and per-component maxima by interval B&B (or None and why not)."""
+             components=True, split_frequencies: list[float] | None = None) -> Certified:
+    """Certified sup of ||F|| and per-component maxima by interval B&B (or None and why not),
+    over every t >= 0 where the sinusoids of t lift to angles (:func:`lift_blocks`), else over
+    the blocks' [0, T]."""
+    sampled = (lift.horizon_domain(float(cast(np.ndarray, blocks[0].hi)[0]))
+               if blocks and blocks[0].name == "t" else lift.ALL_TIME)
     if not settings.certify:
-        return Certified(None, None, "not requested (--no-certify)")
+        return Certified(None, None, "not requested (--no-certify)", sampled)
     from auvsym.verify import branch_and_bound as bb
+    F, blocks, angle_split, t_domain = lift_blocks(F, blocks, split_frequencies)
     los, his, split, k = [], [], [], 0
     for b in blocks:
         lo, hi = b.box()
         los.append(lo)
         his.append(hi)
-        if b.name in split_names:
+        if b.name == "angles" and angle_split is not None:
+            split += [k + i for i in angle_split]
+        elif b.name in split_names:
             split += list(range(k, k + b.size))
         k += b.size
     x = ca.SX.sym("x", k)
@@ -171,12 +226,14 @@ def _certify(F, blocks, settings: BoundSettings, split_names=("t", "p"),
     try:
         res = bb.maximize_norm(G, lo, hi, split=split, max_boxes=settings.interval_boxes)
     except (NotImplementedError, ValueError) as exc:
-        return Certified(None, None, f"interval arithmetic failed: {exc}")
+        return Certified(None, None, f"interval arithmetic failed: {exc}", sampled)
     comp = _component_bound(G, lo, hi, split) if components else None
     upper = float(res.upper)
-    msg = (f"interval arithmetic, branch and bound over {', '.join(split_names)} "
+    over = [n for n in split_names if n != "t"]
+    over = (["the angles of t (every t >= 0)"] if angle_split is not None else ["t"]) + over
+    msg = (f"interval arithmetic, branch and bound over {', '.join(over)} "
            f"({res.boxes_evaluated} boxes{'' if res.converged else ', not converged'})")
-    return Certified(upper, comp, msg)
+    return Certified(upper, comp, msg, t_domain)
 
 
 def _component_bound(G, lo, hi, split, pieces: int = 64):
@@ -215,6 +272,7 @@ class Member(NamedTuple):
     where: dict
     components_est: np.ndarray | None = None
     components_bound: np.ndarray | None = None
+    t_domain: str = ""
 
 
 def _elementwise_max(arrays: list[np.ndarray | None], *, all_needed: bool) -> np.ndarray | None:
@@ -253,7 +311,17 @@ def over_set(name: str, members: list[Member], *, dominant: str = "", note: str 
         components_est=_elementwise_max([m.components_est for m in members], all_needed=False),
         components_bound=_elementwise_max([m.components_bound for m in members],
                                           all_needed=True),
-        dominant=dominant, note=note)
+        dominant=dominant, note=note,
+        t_domain=joint_domain([m.t_domain for m in members]))
+
+
+def joint_domain(domains: list[str]) -> str:
+    """The time domain of a figure made of parts: every t >= 0 when every part holds for
+    all t, else the parts' horizons (those that are not all-time)."""
+    rest = list(dict.fromkeys(d for d in domains if d != lift.ALL_TIME))
+    if not rest:
+        return lift.ALL_TIME
+    return rest[0] if len(rest) == 1 else " and ".join(rest)
 
 
 # ---------------------------------------------------------------------- exact: m_low, m_high
@@ -263,11 +331,13 @@ def mass_eigenvalues(ctx: BoundContext) -> np.ndarray:
 
 
 def m_low(ctx: BoundContext, eig: np.ndarray, _estimate: None) -> Figure:
-    return Figure("m_low", float(eig.min()), "exact", note="lambda_min(M), Property 1")
+    return Figure("m_low", float(eig.min()), "exact", note="lambda_min(M), Property 1",
+                  t_domain=lift.ALL_TIME)
 
 
 def m_high(ctx: BoundContext, eig: np.ndarray, _estimate: None) -> Figure:
-    return Figure("m_high", float(eig.max()), "exact", note="lambda_max(M), Property 1")
+    return Figure("m_high", float(eig.max()), "exact", note="lambda_max(M), Property 1",
+                  t_domain=lift.ALL_TIME)
 
 
 # ---------------------------------------------------------------------- the trajectory set
@@ -304,10 +374,10 @@ def trajectory_sups(ctx: BoundContext) -> TrajectorySups:
                               if settings.multistart > 0 and dom.free else [])
         for salt, (name, F) in enumerate(fns.items()):
             est = _est(ctx, F, blocks, 100 + salt, multistart=min(settings.multistart, 3))
-            cert = _certify(F, blocks, settings)
+            cert = b.certify(F, blocks, settings)
             members.setdefault(name, []).append(
                 Member(traj.name, est.value, cert.upper, cert.method, est.where,
-                       est.components))
+                       est.components, t_domain=cert.t_domain or _horizon(traj)))
         growing[traj.name] = [
             {"component": _AXES[i], "order": k} for i, k in traj.growing_components()]
     for name, ms in members.items():
@@ -340,6 +410,7 @@ class JacobianSups(NamedTuple):
     theta_d_max: float = 0.0
     R_op_limit: float = math.inf
     note: str = ""
+    t_domain: str = lift.ALL_TIME
 
 
 def jacobian_sups(ctx: BoundContext) -> JacobianSups:
@@ -354,6 +425,7 @@ def jacobian_sups(ctx: BoundContext) -> JacobianSups:
     theta_hi, theta_cert, theta_d = 0.0, True, 0.0
     certified: list[tuple[float, float]] = []
     uncertified: list[str] = []
+    domains: list[str] = []
     how = ("interval arithmetic, branch and bound over t, p; ||J||_2 = max(1, "
            "||J2||_2) <= max(1, min(||J2||_F, sqrt(||J2||_1 ||J2||_inf)))")
     for ti, traj in enumerate(problem.trajectories):
@@ -364,7 +436,9 @@ def jacobian_sups(ctx: BoundContext) -> JacobianSups:
         # pitch range first: the singularity must be outside the region
         Fth = b.fn("theta", [e1], eta[4])
         th_est = _est(ctx, Fth, blocks, 7, multistart=2)
-        th_b = _certify(Fth, blocks, settings).upper
+        th_c = b.certify(Fth, blocks, settings)
+        th_b = th_c.upper
+        domains.append(th_c.t_domain)
         theta_cert = theta_cert and th_b is not None
         theta_hi = max(theta_hi, th_b if th_b is not None else th_est.value)
         # the desired pitch alone (an estimate: a lower bound of sup |theta_d|, so that the
@@ -404,8 +478,9 @@ def jacobian_sups(ctx: BoundContext) -> JacobianSups:
             est_Ji, where_Ji = float(nJi[i]), at(i)
         # certified: ||blkdiag(J1, J2)||_2 = max(1, ||J2||_2) (J1 orthogonal), and
         # ||A||_2 <= min(||A||_F, sqrt(||A||_1 ||A||_inf)); the same for J^-1 with J2^-1
-        bJ = _certified_2norm(kin.J2_expr(eta), b, e1, blocks, settings)
-        bJi = _certified_2norm(kin.J2_inv_expr(eta), b, e1, blocks, settings)
+        bJ, dJ = _certified_2norm(kin.J2_expr(eta), b, e1, blocks, settings)
+        bJi, dJi = _certified_2norm(kin.J2_inv_expr(eta), b, e1, blocks, settings)
+        domains += [dJ, dJi]
         if bJ is not None and bJi is not None:
             certified.append((max(1.0, bJ), max(1.0, bJi)))
         else:
@@ -421,7 +496,7 @@ def jacobian_sups(ctx: BoundContext) -> JacobianSups:
         note = ""
     limit = math.acos(cos_min) - theta_d
     return JacobianSups(est_J, est_Ji, bound_J, bound_Ji, how, where, theta_hi, where_Ji,
-                        theta_cert, theta_d, limit, note)
+                        theta_cert, theta_d, limit, note, joint_domain(domains))
 
 
 def jbar(ctx: BoundContext, js: JacobianSups, _estimate: None) -> Figure:
@@ -434,7 +509,8 @@ def jbar(ctx: BoundContext, js: JacobianSups, _estimate: None) -> Figure:
                           bound_method=js.bound_method,
                           where=js.where if by_J else js.where_J_inv,
                           dominant="||J|| (1/cos(theta) in J2)" if by_J else "||J^-1||",
-                          note=f"{note}; {js.note}" if js.note else note)
+                          note=f"{note}; {js.note}" if js.note else note,
+                          t_domain=js.t_domain)
 
 
 def delta(ctx: BoundContext, js: JacobianSups, _estimate: None) -> Figure:
@@ -443,10 +519,11 @@ def delta(ctx: BoundContext, js: JacobianSups, _estimate: None) -> Figure:
     if bJi:
         return Figure("delta", 1.0 / bJi, "bound", estimate=1.0 / est_Ji, bound=1.0 / bJi,
                       bound_method="1 / (certified sup ||J^-1||): a certified LOWER bound",
-                      note="Remark 1: sigma_min(J) >= delta on the region")
+                      note="Remark 1: sigma_min(J) >= delta on the region",
+                      t_domain=js.t_domain)
     note = "1 / (largest ||J^-1|| found): an upper bound of the true delta"
     return Figure("delta", 1.0 / est_Ji, "estimate", estimate=1.0 / est_Ji,
-                  note=f"{note}; {js.note}" if js.note else note)
+                  note=f"{note}; {js.note}" if js.note else note, t_domain=js.t_domain)
 
 
 def report_pitch(ctx: BoundContext, js: JacobianSups, _figures: dict) -> dict:
@@ -456,6 +533,7 @@ def report_pitch(ctx: BoundContext, js: JacobianSups, _figures: dict) -> dict:
     return {"pitch": {
         "theta_max": js.theta_max,
         "theta_max_method": "bound" if js.theta_certified else "estimate",
+        "t_domain": js.t_domain,
         "theta_d_max": js.theta_d_max, "theta_d_max_method": "estimate",
         "cos_min": cos_min, "R_op_limit": js.R_op_limit,
         "note": "R_op_limit = acos(cos_min) - sup|theta_d| (sup|theta_d| estimated: a lower "
@@ -463,16 +541,23 @@ def report_pitch(ctx: BoundContext, js: JacobianSups, _figures: dict) -> dict:
                 "admits: |e1| <= R_op widens the pitch by R_op)"}}
 
 
-def _certified_2norm(A, b, e1, blocks, settings):
-    """Certified sup of an upper bound of ||A||_2 over the blocks, or None."""
+def _certified_2norm(A, b, e1, blocks, settings) -> tuple[float | None, str]:
+    """Certified sup of an upper bound of ||A||_2 over the blocks (or None), and the times it
+    holds for (the narrower of the two routes' when they differ: both are sound)."""
     absA = ca.fabs(A)
     f_1inf = ca.sqrt(ca.mmax(ca.sum2(absA)) * ca.mmax(ca.sum1(absA)))
     out = []
     for name, ex in (("A_1inf", f_1inf), ("A_F", ca.vec(A))):
-        ub = _certify(b.fn(name, [e1], ex), blocks, settings, components=False).upper
-        if ub is not None:
-            out.append(ub)
-    return min(out) if out else None
+        c = b.certify(b.fn(name, [e1], ex), blocks, settings, components=False)
+        if c.upper is not None:
+            out.append((c.upper, c.t_domain))
+    if not out:
+        return None, lift.horizon_domain(b.traj.horizon)
+    # a route that holds for every t is preferred: the min with a [0, T] route holds on [0, T]
+    always = [v for v, d in out if d == lift.ALL_TIME]
+    if always:
+        return min(always), lift.ALL_TIME
+    return min(v for v, _ in out), joint_domain([d for _, d in out])
 
 
 # ---------------------------------------------------------------------- zeta1, zeta3: N_d
@@ -485,16 +570,45 @@ class NdTrajectory(NamedTuple):
     blocks: list[Block]
     trajectory: str
     f_d_norm: float
+    frequencies: tuple[float, ...] = ()
+
+
+def closed_loop_r_dot(problem, t, z, W, V, jet, g):
+    """r_dot from the closed-loop equation (docs/derivation.md D12):
+    M r_dot = N_d + N_tilde + N_B - e2 - (k_s + 1) r - beta sgn(e2), with the weights (W, V)
+    as they are at the state (in their projection balls). sgn(e2) is CasADi's sign: 0 at 0,
+    and its interval enclosure over a box that meets e2_i = 0 is [-1, 1], which holds the
+    Filippov set of the sign term there."""
+    es = problem.error_system
+    c = problem.controller
+    e1, e2, r = z[0:6], z[6:12], z[12:18]
+    Wm, Vm = ca.reshape(W, *c.W_shape), ca.reshape(V, *c.V_shape)
+    ks, beta = g[6:12], g[18:24]
+    N_d = es.N_d_function(t, e1, e2, r, ca.SX.zeros(6), jet, g)[0]
+    N_t = es.N_tilde_function(e1, e2, r, Wm, Vm, jet, g)
+    N_B = es.N_B_function(Wm, Vm, jet, e2)[0]
+    rhs = N_d + N_t + N_B - e2 - (ks + 1) * r - beta * ca.sign(e2)
+    return ca.mtimes(es.M_inv, rhs)
+
+
+def r_dot_needed(problem) -> bool:
+    """Whether N_d_dot depends on r_dot: only through a disturbance that depends on nu."""
+    return through_disturbance(problem)
 
 
 def estimate_n_d(ctx: BoundContext, _shared: None, *, name: str, order: int,
                  salt: int) -> list[NdTrajectory]:
-    """zeta1 (order 0: N_d, r_dot = 0) and zeta3 (order 1: N_d_dot, ||r_dot|| <= r_dot_max):
-    sampled over each trajectory x the ball ||z|| <= R_op."""
+    """zeta1 (order 0: N_d, which does not involve r_dot) and zeta3 (order 1: N_d_dot):
+    sampled over each trajectory x the ball ||z|| <= R_op.
+
+    N_d_dot involves r_dot only through a disturbance that depends on nu (tau_d_ddot needs
+    nu_ddot). There r_dot is not a free variable bounded by assumption: it is the closed-loop
+    value :func:`closed_loop_r_dot` at the state, so zeta3 is a sup over the state (z, the
+    weights in their balls) and depends on k_s and beta (docs/derivation.md D12)."""
     problem = ctx.problem
     R = problem.region.R_op
-    rdm = problem.region.r_dot_max
     es = problem.error_system
+    c = problem.controller
     out = []
     for traj in problem.trajectories:
         b = _Builder(problem, traj)
@@ -502,17 +616,23 @@ def estimate_n_d(ctx: BoundContext, _shared: None, *, name: str, order: int,
         rd = ca.SX.sym("r_dot", 6)
         g = ca.SX.sym("gains", GAINS_SIZE)  # an input, not a constant: see _gains_block
         outs = es.N_d_function(b.t, z[0:6], z[6:12], z[12:18], rd, b.jet, g)
-        F = b.fn(name, [z, rd, g], outs[order])
         fd = es.f_d_function(b.jet)[1 + order]
-        blocks = [*b.time_blocks(), Block.ball("z", 18, R), Block.ball("r_dot", 6, rdm),
-                  _gains_block(ctx)]
-        if order == 0:
-            blocks[3] = Block.fixed("r_dot", np.zeros(6))
+        ex = outs[order]
+        if order == 1 and ca.depends_on(ex, rd):
+            W, V = ca.SX.sym("W", c.n_W), ca.SX.sym("V", c.n_V)
+            ex = ca.substitute(ex, rd, closed_loop_r_dot(problem, b.t, z, W, V, b.jet, g))
+            F = b.fn(name, [z, W, V, g], ex)
+            blocks = [*b.time_blocks(), Block.ball("z", 18, R), *_weight_blocks(problem),
+                      _gains_block(ctx)]
+        else:
+            ex = ca.substitute(ex, rd, ca.SX.zeros(6))
+            F = b.fn(name, [z, g], ex)
+            blocks = [*b.time_blocks(), Block.ball("z", 18, R), _gains_block(ctx)]
         est = _est(ctx, F, blocks, salt)
         # dominant term at the argmax: the trajectory part f_d^(k) or the disturbance part
         Ffd = ca.Function("fd", [b.t, b.p], [fd])
         fdv = float(np.linalg.norm(np.asarray(Ffd(est.where["t"], est.where["p"]))))
-        out.append(NdTrajectory(est, F, blocks, traj.name, fdv))
+        out.append(NdTrajectory(est, F, blocks, traj.name, fdv, tuple(b.frequencies)))
     return out
 
 
@@ -523,11 +643,12 @@ def certify_n_d(ctx: BoundContext, _shared: None, per_traj: list[NdTrajectory], 
     members = []
     for nt in per_traj:
         est = nt.estimate
-        cert = _certify(nt.F, nt.blocks, ctx.settings)
+        cert = _certify(nt.F, nt.blocks, ctx.settings, split_frequencies=list(nt.frequencies))
         where = {"t": est.where["t"][0], "p": est.where["p"],
                  "z_norm": float(np.linalg.norm(est.where["z"]))}
         members.append(Member(nt.trajectory, est.value, cert.upper, cert.method, where,
-                              est.components, cert.components))
+                              est.components, cert.components,
+                              cert.t_domain or lift.horizon_domain(nt.blocks[0].hi[0])))
     best = max(per_traj, key=lambda nt: nt.estimate.value)
     value, fdv = best.estimate.value, best.f_d_norm
     k = "" if order == 0 else "d"
@@ -562,6 +683,7 @@ class NBClosedForms(NamedTuple):
     method: str
     dominant: dict[str, str]
     note: dict[str, str]
+    t_domain: dict[str, str]
 
 
 def _prepare_weight_sups(ctx: BoundContext) -> None:
@@ -625,8 +747,12 @@ def n_b_closed_forms(ctx: BoundContext) -> NBClosedForms:
     note = {"zeta5": "grows linearly with Gamma1 and Gamma2" +
             ("" if k1 == 1 and k2 == 1 else "; the projection factor lambda_max/lambda_min "
              "of Gamma is included")}
+    dom = {k: sups.gamma_d[k].t_domain for k in ("gamma_d", "gamma_d_dot", "gamma_d_ddot")}
+    t_domain = {"zeta2": dom["gamma_d_dot"],
+                "zeta4": joint_domain([dom["gamma_d_dot"], dom["gamma_d_ddot"]]),
+                "zeta5": joint_domain([dom["gamma_d"], dom["gamma_d_dot"]])}
     return NBClosedForms({"zeta2": b2, "zeta4": b4, "zeta5": b5}, certified,
-                         f"closed form ({how_g})", dominant, note)
+                         f"closed form ({how_g})", dominant, note, t_domain)
 
 
 def report_closed_forms(ctx: BoundContext, cf: NBClosedForms, _figures: dict) -> dict:
@@ -671,7 +797,7 @@ def certify_n_b(ctx: BoundContext, cf: NBClosedForms, per_traj: list[BestEstimat
                                  "V_hat_norm": float(np.linalg.norm(est.where["V_hat"]))},
                           components_est=comp,
                           components_bound=np.full(6, closed_form) if cf.certified else None,
-                          dominant=cf.dominant[name], note=note)
+                          dominant=cf.dominant[name], note=note, t_domain=cf.t_domain[name])
 
 
 # ---------------------------------------------------------------------- rho
@@ -962,7 +1088,8 @@ def rho_curve(ctx: BoundContext, _shared: None, est: RhoEstimate) -> Curve:
     if missing:
         note += ("; not certified: interval arithmetic gave no finite bound on trajectory " +
                  ", ".join(f"`{m}`" for m in missing))
-        return Curve("rho", est.s, est.values, None, dominant=est.dominant, note=note)
+        return Curve("rho", est.s, est.values, None, dominant=est.dominant, note=note,
+                     t_domain=_set_horizon(ctx.problem))
     bound = np.maximum.accumulate(np.maximum.reduce(per_traj))
     # the estimate is attained: a bound below it would be a bug of the first order
     if np.any(est.values > bound * (1 + 1e-9)):
@@ -972,7 +1099,8 @@ def rho_curve(ctx: BoundContext, _shared: None, est: RhoEstimate) -> Curve:
     cu = max(cast(float, pt.update_law) for pt in parts)
     note += (f"; bound: {parts[0].how}; at s = R_op: sup ||dh/dz|| <= {lip:.4g}, "
              f"c_u = {cu:.4g}")
-    return Curve("rho", est.s, est.values, bound, dominant=est.dominant, note=note)
+    return Curve("rho", est.s, est.values, bound, dominant=est.dominant, note=note,
+                 t_domain=_set_horizon(ctx.problem))
 
 
 def report_rho(ctx: BoundContext, _shared: None, figures: dict) -> dict:
@@ -992,10 +1120,11 @@ def assumptions(problem, shared: dict[str, Any],
     and, when interval arithmetic was asked for (``settings.certify``), the accuracy it
     assumes of the library functions."""
     reg = problem.region
-    out = [
-        f"operating region: ||z|| <= R_op = {reg.R_op:g} (z = [e1; e2; r]) for all t",
-        f"||r_dot|| <= r_dot_max = {reg.r_dot_max:g} (needed by tau_d_ddot; checked by simulate)",
-    ]
+    out = [f"operating region: ||z|| <= R_op = {reg.R_op:g} (z = [e1; e2; r]) for all t"]
+    out.append("r_dot: zeta3 uses the closed-loop r_dot at each state of the region (M r_dot = "
+               "N_d + N_tilde + N_B - e2 - (k_s + 1) r - beta sgn(e2)), no assumed bound"
+               if r_dot_needed(problem) else
+               "r_dot: not needed (tau_d does not depend on nu, so N_d_dot does not involve it)")
     js: JacobianSups | None = shared.get(JACOBIAN_STAGE)
     if js is not None:
         out.append(f"|theta| <= {js.theta_max:.4g} rad on the region (|cos(theta)| >= "
@@ -1019,7 +1148,8 @@ def assumptions(problem, shared: dict[str, Any],
             out.append(
                 f"trajectory `{tname}`: {comps} not certified bounded in t: eta_d leaves every "
                 f"compact set, so the NN input is not compact (universal approximation (15) is "
-                f"assumed on a non-compact set); the sups here are over [0, T] only")
+                f"assumed on a non-compact set); the figures that depend on these components "
+                f"are sups over [0, T] only (their t_domain says so)")
     if settings is not None and settings.certify:
         from auvsym.verify.interval import LIBRARY_ASSUMPTION
 

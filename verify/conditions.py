@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from auvsym.verify.figures import ALL_TIME
 from auvsym.verify.figures import json_number as _num
 from scipy.optimize import minimize_scalar
 
@@ -152,16 +153,20 @@ def initial_y(problem, bounds, beta_min: float, alpha_q: float, index: int = 0,
 def _cond(id_, text, lhs, rhs, figs, note="", rhs_estimate=None):
     """A condition ``lhs > rhs`` whose rhs is made of ``figs`` (Figures).
 
-    ``certain``: a pass is certain when every figure is certified (bound or exact); a failure
+    ``certain``: a pass is certain when every figure is certified (bound or exact) for every
+    t >= 0 (:attr:`~auvsym.verify.figures.Figure.certified`: a bound over [0, T] only is not
+    enough, Theorem 2 is a statement about all t >= 0); a failure
     is certain when the condition fails already with ``rhs_estimate`` (the rhs made of the
     estimates, lower bounds of the true sups), since the true rhs can only be larger.
     """
     holds = bool(lhs > rhs)
     if holds:
-        certain = {fg.method for fg in figs} <= {"bound", "exact"}
+        certain = all(fg.certified for fg in figs)
     else:
         certain = rhs_estimate is not None and not (lhs > rhs_estimate)
-    basis = ", ".join(sorted(f"{fg.name}: {fg.method}" for fg in figs)) or "gains only"
+    basis = ", ".join(sorted(f"{fg.name}: {fg.method}" + (
+        "" if fg.t_domain == ALL_TIME else f" on t in {fg.t_domain} only") for fg in figs)) \
+        or "gains only"
     return Condition(id_, text, float(lhs), float(rhs), holds, certain, basis, note)
 
 
@@ -267,8 +272,8 @@ def check(problem, bounds, decide_on: str = "euclidean") -> Verdict:
         need_est = _curve_estimate_at(bounds.curves["rho"], s_low) ** 2 / (4 * lam1_est)
     holds_d = bool(ksm > ks_need)
     if holds_d:
-        certain_d = bounds.rho_method == "bound" and \
-            {z5.method, jb.method, f["m_low"].method, f["m_high"].method} <= {"bound", "exact"}
+        certain_d = bounds.curves["rho"].certified_all_time and \
+            all(x.certified for x in (z5, jb, f["m_low"], f["m_high"]))
     else:
         certain_d = not (ksm > need_est)
         if not certain_d:

@@ -9,7 +9,10 @@ from typing import cast
 
 import numpy as np
 
-__all__ = ["Figure", "Curve", "Bounds", "METHODS", "json_number"]
+__all__ = ["Figure", "Curve", "Bounds", "METHODS", "ALL_TIME", "json_number"]
+
+#: The t_domain of a figure that holds for every t >= 0 (auvsym.verify.lift uses the same).
+ALL_TIME = "t >= 0"
 
 #: How a figure was obtained. ``exact``: computed in closed form from exact data (eigenvalues);
 #: ``bound``: a certified upper bound of the sup (closed form or interval arithmetic);
@@ -47,6 +50,11 @@ class Figure:
         Componentwise figures (the per-axis conditions): bound where certified, else estimate.
     dominant : str
         Which term dominates, so a user sees which knob moves it.
+    t_domain : str
+        The times the figure holds for: :data:`ALL_TIME` (``"t >= 0"``, as Theorem 2 needs),
+        or ``"[0, T]"`` (the trajectories' sampled horizon) when time could not be enclosed for
+        all t (a part growing without bound, or no certified bound: an estimate samples
+        [0, T]); empty when not stated, which no certain verdict accepts.
     """
 
     name: str
@@ -60,10 +68,18 @@ class Figure:
     components_method: str = ""
     dominant: str = ""
     note: str = ""
+    t_domain: str = ""
+
+    @property
+    def certified(self) -> bool:
+        """A certified (or exact) value that holds for every t >= 0: what a ``certain``
+        verdict may rest on."""
+        return self.method in ("bound", "exact") and self.t_domain == ALL_TIME
 
     @classmethod
     def combine(cls, name, estimate=None, bound=None, bound_method="", where=None,
-                components_est=None, components_bound=None, dominant="", note=""):
+                components_est=None, components_bound=None, dominant="", note="",
+                t_domain=""):
         """Value = bound when available (certified), else the estimate."""
         if bound is not None and math.isfinite(bound):
             value, method = float(bound), "bound"
@@ -78,7 +94,7 @@ class Figure:
         else:
             comp, cm = None, ""
         return cls(name, value, method, estimate, bound, bound_method, where or {}, comp, cm,
-                   dominant, note)
+                   dominant, note, t_domain)
 
     @property
     def gap(self) -> float | None:
@@ -99,7 +115,7 @@ class Figure:
             "components": None if self.components is None else
             [json_number(v) for v in self.components],
             "components_method": self.components_method,
-            "dominant": self.dominant, "note": self.note,
+            "dominant": self.dominant, "note": self.note, "t_domain": self.t_domain,
         }
 
 
@@ -118,10 +134,17 @@ class Curve:
     bound: np.ndarray | None = None
     dominant: str = ""
     note: str = ""
+    t_domain: str = ""
 
     @property
     def certified(self) -> bool:
+        """A finite certified bound at every grid point (over :attr:`t_domain`)."""
         return self.bound is not None and bool(np.all(np.isfinite(self.bound)))
+
+    @property
+    def certified_all_time(self) -> bool:
+        """Certified, and for every t >= 0: what a ``certain`` verdict may rest on."""
+        return self.certified and self.t_domain == ALL_TIME
 
     @property
     def value(self) -> np.ndarray:
@@ -144,7 +167,7 @@ class Curve:
             "s": self.s.tolist(), "value": [json_number(v) for v in self.value],
             "method": self.method, "estimate": [json_number(v) for v in self.estimate],
             "bound": None if self.bound is None else [json_number(v) for v in self.bound],
-            "note": self.note, "dominant": self.dominant,
+            "note": self.note, "dominant": self.dominant, "t_domain": self.t_domain,
         }
 
 

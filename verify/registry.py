@@ -243,8 +243,11 @@ class Labelled(Progress):
 
 
 # ---------------------------------------------------------------------- the default registry
-_TPZ = "t in [0, T] and the trajectory parameters (every trajectory); ||z|| <= R_op"
-_TPW = ("t in [0, T] and the trajectory parameters (every trajectory); ||W_hat||_F^2 <= W_B, "
+#: Time: every t >= 0 where the sinusoids of t lift to angles, else [0, T] (each figure's
+#: ``t_domain`` says which).
+_T = "t >= 0 (or [0, T], see t_domain)"
+_TPZ = f"{_T} and the trajectory parameters (every trajectory); ||z|| <= R_op"
+_TPW = (f"{_T} and the trajectory parameters (every trajectory); ||W_hat||_F^2 <= W_B, "
         "||V_hat||_F^2 <= V_B")
 
 
@@ -276,20 +279,20 @@ DEFAULT_REGISTRY = Registry(
         Stage("rho", report=bd.report_rho),
     ),
     specs=(
-        _n_d("zeta1", 0, 21, "sup ||N_d|| (f_d_dot + tau_d_dot)", f"{_TPZ}; r_dot = 0"),
+        _n_d("zeta1", 0, 21, "sup ||N_d|| (f_d_dot + tau_d_dot)", _TPZ),
         _n_b("zeta2", 31, "sup ||N_B||", _TPW,
              Validation("N_B", "sup_norm", "sup ||N_B|| <= zeta2")),
         _n_d("zeta3", 1, 23, "sup ||N_d_dot|| (f_d_ddot + tau_d_ddot)",
-             f"{_TPZ}; ||r_dot|| <= r_dot_max"),
+             f"{_TPZ}; r_dot the closed-loop value at the state (weights in their balls)"),
         _n_b("zeta4", 33, "sup ||N_B_dot|| at e2 = 0", _TPW,
              Validation("N_B_dot", "sup_norm_minus", "||N_B_dot|| - zeta5 ||e2|| <= zeta4",
                         (("figure", "zeta5"), ("signal", "e2")))),
         _n_b("zeta5", 35, "sup ||N_B_dot(e2) - N_B_dot(0)|| / ||e2||", f"{_TPW}; ||e2|| <= 1"),
         BoundSpec("Jbar", "sup max(||J||_2, ||J^-1||_2)",
-                  "t in [0, T] and the trajectory parameters; ||e1|| <= R_op",
+                  f"{_T} and the trajectory parameters; ||e1|| <= R_op",
                   certifier=bd.jbar, stage=bd.JACOBIAN_STAGE),
         BoundSpec("delta", "inf sigma_min(J) (a certified lower bound)",
-                  "t in [0, T] and the trajectory parameters; ||e1|| <= R_op",
+                  f"{_T} and the trajectory parameters; ||e1|| <= R_op",
                   certifier=bd.delta, stage=bd.JACOBIAN_STAGE),
         BoundSpec("m_low", "lambda_min(M)", "constant", certifier=bd.m_low,
                   stage="m_low, m_high"),

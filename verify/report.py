@@ -44,8 +44,8 @@ def _entries(d: dict, specs: tuple[BoundSpec, ...]) -> Iterator[tuple[BoundSpec,
 def _fig_rows(d: dict, registry: Registry):
     for spec, f in _entries(d, registry.figures()):
         gap = f"x{_g(f['gap'])}" if f["gap"] not in (None,) else ""
-        yield (spec.report_label, _g(f["value"]), f["method"], _g(f["estimate"]), _g(f["bound"]),
-               gap, f["dominant"] or f["note"])
+        yield (spec.report_label, _g(f["value"]), f["method"], f.get("t_domain") or "?",
+               _g(f["estimate"]), _g(f["bound"]), gap, f["dominant"] or f["note"])
 
 
 def _cond_rows(d: dict):
@@ -111,14 +111,17 @@ def terminal(d: dict, registry: Registry | None = None) -> str:
     registry = DEFAULT_REGISTRY if registry is None else registry
     parts = [f"auvsym check-gains {d['config']}", ""]
     parts.append("Bounds (value = certified bound where there is one, else the estimate; "
-                 "estimate <= true sup <= bound)")
-    parts.append(_table(_fig_rows(d, registry), ("figure", "value", "method", "estimate",
+                 "estimate <= true sup <= bound, reversed for delta, a lower-bound figure; "
+                 "t: the times the value holds for, certain verdicts need t >= 0)")
+    parts.append(_table(_fig_rows(d, registry), ("figure", "value", "method", "t", "estimate",
                                                  "bound", "gap", "dominant term / note")))
     tr = d["bounds"]["trajectory"]
     parts.append("")
-    parts.append("Trajectory set (sup over t in [0, T] and the parameter boxes; value [method])")
-    parts.append("  " + ", ".join(f"sup||{k}|| = {_g(f['value'])} [{f['method']}]"
-                                  for k, f in {**tr["eta_d"], **tr["gamma_d"]}.items()))
+    parts.append("Trajectory set (sup over the times shown and the parameter boxes; "
+                 "value [method, t])")
+    parts.append("  " + ", ".join(
+        f"sup||{k}|| = {_g(f['value'])} [{f['method']}; {f.get('t_domain') or '?'}]"
+        for k, f in {**tr["eta_d"], **tr["gamma_d"]}.items()))
     for tname, items in tr["growing"].items():
         if items:
             parts.append(f"  `{tname}` grows without bound in: " + ", ".join(
@@ -127,7 +130,7 @@ def terminal(d: dict, registry: Registry | None = None) -> str:
     for spec, c in _entries(d, registry.curves()):
         name = spec.report_label
         parts.append("")
-        parts.append(f"{name}(s) ({c['method']}): " + ", ".join(
+        parts.append(f"{name}(s) ({c['method']}, t {c.get('t_domain') or '?'}): " + ", ".join(
             f"{name}({_g(s)}) = {_g(v)}" for s, v in zip(c["s"], c["value"], strict=True)))
         if c.get("bound") is not None and c["method"] == "bound":
             parts.append("  estimate (a lower bound) / gap: " + ", ".join(
@@ -193,13 +196,15 @@ def markdown(d: dict, registry: Registry | None = None) -> str:
     parts.append("## Bounds")
     parts.append("")
     parts.append("`value` is the certified bound where there is one, else the estimate "
-                 "(largest value found: a lower bound of the true sup).")
+                 "(largest value found: a lower bound of the true sup; for delta, a lower-bound "
+                 "figure, the other way round). `t`: the times the value holds for; a `certain` "
+                 "verdict rests only on figures for every t >= 0.")
     parts.append("")
-    parts.append(_md_table(("figure", "value", "method", "estimate", "bound", "gap",
+    parts.append(_md_table(("figure", "value", "method", "t", "estimate", "bound", "gap",
                             "dominant term / note"), list(_fig_rows(d, registry))))
     for spec, c in _entries(d, registry.curves()):
         name = spec.report_label
-        parts += ["", f"{name}(s), {c['method']}:", ""]
+        parts += ["", f"{name}(s), {c['method']}, t {c.get('t_domain') or '?'}:", ""]
         bnd = c.get("bound") or [None] * len(c["s"])
         parts.append(_md_table(("s", f"{name}(s)", "estimate", "bound"),
                                [(_g(s), _g(v), _g(e), "-" if b is None else _g(b))
