@@ -247,15 +247,13 @@ def lift_time(F: ca.Function, t_index: int = 0,
             val[o] = ca.SX.unary(op, n * theta + rs[a])
             inf[o], cs[o], rs[o] = _Info(False, True, 0.0, None), zero, val[o]
             continue
-        val[o] = ca.SX.unary(op, val[a]) if b is None else ca.SX.binary(op, val[a], val[b])
+        value = ca.SX.unary(op, val[a]) if b is None else ca.SX.binary(op, val[a], val[b])
         new = _propagate(op, ia, ib)
-        inf[o] = new
-        if not new.dep:
-            cs[o], rs[o] = zero, val[o]
-        elif new.affine:
-            cs[o], rs[o] = _affine_parts(op, a, b, ia, ib, cs, rs, val)
-        else:
-            cs[o], rs[o] = zero, zero
+        # the parts read the argument registers: before o (which may be one of them) is written
+        parts = (_affine_parts(op, a, b, ia, ib, cs, rs, val) if new.dep and new.affine
+                 else (zero, value if not new.dep else zero))
+        val[o], inf[o] = value, new
+        cs[o], rs[o] = parts
     outs_new = []
     for i in range(F.n_out()):
         sp = F.sparsity_out(i)
