@@ -307,9 +307,7 @@ class Problem:
             "state_dimension": {"plant": loop.plant.state_layout.size,
                                 "controller": c.state_layout.size,
                                 "closed_loop": loop.state_layout.size},
-            "region": {"R_op": self.region.R_op,
-                       "r_dot_max": self.region.r_dot_max,
-                       "cos_min": self.cos_min},
+            "region": {"R_op": self.region.R_op, "cos_min": self.cos_min},
         }
         if isinstance(c, RiseNN):
             ie = self.initial_errors(0)

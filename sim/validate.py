@@ -10,7 +10,7 @@ Along the run, on the output grid:
   (params argument). A realized value above an *estimate* means the estimate (a lower bound of
   the sup found by sampling) was wrong; above a *bound* it means a bug. Either is reported
   loudly;
-* the operating region check-gains assumed: ``||z|| <= R_op``, ``||r_dot|| <= r_dot_max``,
+* the operating region check-gains assumed: ``||z|| <= R_op``, the largest ``||r_dot||`` (reported),
   ``|cos(theta)| >= cos_min``, the weight balls;
 * ``P(t) = P(0) - int_0^t L >= 0`` (37) and ``V(t)`` of (39) non-increasing, with ideal weights
   from an offline least-squares fit of f_d (V = V_hat(0), W by linear least squares of
@@ -204,8 +204,9 @@ def validate(result, series: dict, check: dict | None, *, check_source: str = ""
     rows.append(_row("max ||z|| <= R_op", zn.max(), reg.R_op, bool(zn.max() <= reg.R_op),
                      "operating region (config region.R_op)"))
     rd = nrm(series["r_dot"]).max()
-    rows.append(_row("max ||r_dot|| <= r_dot_max", rd, reg.r_dot_max, bool(rd <= reg.r_dot_max),
-                     "assumption (config region.r_dot_max)"))
+    rows.append(_row("max ||r_dot|| (no assumed bound)", rd, None, None,
+                     "reported only: check-gains takes r_dot from the closed-loop equation "
+                     "(docs/derivation.md D11)", False))
     cmin = np.abs(np.cos(series["eta"][:, 4])).min()
     rows.append(_row("min |cos(theta)| >= cos_min", cmin, reg.cos_min, bool(cmin >= reg.cos_min),
                      "Euler singularity guard", True))
@@ -280,7 +281,7 @@ def judge(rows: list[dict], theorem_applies: bool) -> tuple[str, list[str], list
     * ``convergence``: e1 did not settle below the threshold (the run diverged or did not
       track);
     * ``region``: the run left the operating region or broke an assumption check-gains'
-      figures are computed on (R_op, r_dot_max, cos_min, the weight balls);
+      figures are computed on (R_op, cos_min, the weight balls);
     * ``bound``: a realized value exceeded a *certified* figure (method ``bound`` or
       ``exact``) while the run stayed inside the region: a contradiction between the bounds and
       the run. Above an *estimate* it is only a warning (an estimate is a lower bound of the

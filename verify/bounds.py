@@ -168,31 +168,61 @@ def _z_syms():
     return ca.SX.sym("z", 18)
 
 
+#: The sampled window of an all-time figure's estimate is at most this many horizons long.
+ESTIMATE_WINDOW_MAX = 50.0
+
+
+def estimate_window(F, blocks) -> list[Block]:
+    """The blocks an estimate samples: for a figure that holds for every t >= 0 (F lifts to
+    angles, :func:`~auvsym.verify.lift.orbit_period`), time over [0, max(T, period)] (at most
+    :data:`ESTIMATE_WINDOW_MAX` T), so that the estimate sees the values the trajectory takes
+    after its horizon; otherwise the blocks as they are ([0, T], the figure's own domain).
+    Every sampled time is a time of the run, so the estimate stays a lower bound of the sup."""
+    if not blocks or blocks[0].name != "t":
+        return list(blocks)
+    T = float(cast(np.ndarray, blocks[0].hi)[0])
+    period = lift.orbit_period(F, 0)
+    if period is None or period <= T:
+        return list(blocks)
+    return [Block.interval("t", 0.0, min(period, ESTIMATE_WINDOW_MAX * T)), *blocks[1:]]
+
+
 def _est(ctx: BoundContext, F, blocks, salt, **kw) -> SupEstimate:
     st = ctx.settings
     kw.setdefault("multistart", st.multistart)
-    return estimate_sup(F, Domain(tuple(blocks)), samples=st.samples, seed=st.seed + salt,
-                        evaluator=ctx.evaluator, **kw)
+    return estimate_sup(F, Domain(tuple(estimate_window(F, blocks))), samples=st.samples,
+                        seed=st.seed + salt, evaluator=ctx.evaluator, **kw)
+
+
+#: An all-time bound bisects angles that stand for up to ``period / T`` horizons of time: its
+#: box budget grows with that ratio, up to this factor.
+LIFTED_BOX_FACTOR_MAX = 16
 
 
 def lift_blocks(F, blocks, split_frequencies: list[float] | None = None
-                ) -> tuple[Any, list[Block], tuple[int, ...] | None, str]:
+                ) -> tuple[Any, list[Block], tuple[int, ...] | None, str, int]:
     """F and its blocks for every t >= 0 when the first block is time and F's sinusoids of t
     lift to angles (:func:`~auvsym.verify.lift.lift_time`): (lifted F, blocks with the angle
     block in place of t, the angles worth splitting, ``t >= 0``); otherwise F and its blocks
     unchanged, None and the horizon's domain [0, T] (or ``t >= 0`` when no block is time).
     ``split_frequencies``: the frequencies whose angles are worth bisecting (the desired
     trajectory's, :attr:`_Builder.frequencies`); the others (a disturbance's noise) enter as
-    whole circles, where a sum of independent sinusoids already attains its interval bound."""
+    whole circles, where a sum of independent sinusoids already attains its interval bound.
+    The last entry is the factor for the box budget (the split angles' period over T)."""
     if not blocks or blocks[0].name != "t":
-        return F, list(blocks), None, lift.ALL_TIME
+        return F, list(blocks), None, lift.ALL_TIME, 1
     T = float(cast(np.ndarray, blocks[0].hi)[0])
     lifted = lift.lift_time(F, 0, split_frequencies)
     if not lifted.all_time:
-        return F, list(blocks), None, lift.horizon_domain(T)
+        return F, list(blocks), None, lift.horizon_domain(T), 1
     k = lifted.n_angles
     angles = Block.interval("angles", np.zeros(k), np.full(k, 2 * math.pi))
-    return lifted.function, [angles, *blocks[1:]], lifted.split, lift.ALL_TIME
+    bases = [lifted.groups[i].base for i in lifted.split if lifted.groups[i].base]
+    factor = 1
+    if bases and T > 0:
+        factor = int(min(LIFTED_BOX_FACTOR_MAX,
+                         max(1, math.ceil(2 * math.pi / min(cast(list[float], bases)) / T))))
+    return lifted.function, [angles, *blocks[1:]], lifted.split, lift.ALL_TIME, factor
 
 
 def _certify(F, blocks, settings: BoundSettings, split_names=("t", "p"),
@@ -205,7 +235,7 @@ def _certify(F, blocks, settings: BoundSettings, split_names=("t", "p"),
     if not settings.certify:
         return Certified(None, None, "not requested (--no-certify)", sampled)
     from auvsym.verify import branch_and_bound as bb
-    F, blocks, angle_split, t_domain = lift_blocks(F, blocks, split_frequencies)
+    F, blocks, angle_split, t_domain, factor = lift_blocks(F, blocks, split_frequencies)
     los, his, split, k = [], [], [], 0
     for b in blocks:
         lo, hi = b.box()
@@ -224,7 +254,8 @@ def _certify(F, blocks, settings: BoundSettings, split_names=("t", "p"),
     G = ca.Function("G", [x], [F(*args)])
     lo, hi = np.concatenate(los), np.concatenate(his)
     try:
-        res = bb.maximize_norm(G, lo, hi, split=split, max_boxes=settings.interval_boxes)
+        res = bb.maximize_norm(G, lo, hi, split=split,
+                               max_boxes=settings.interval_boxes * factor)
     except (NotImplementedError, ValueError) as exc:
         return Certified(None, None, f"interval arithmetic failed: {exc}", sampled)
     comp = _component_bound(G, lo, hi, split) if components else None
@@ -426,8 +457,9 @@ def jacobian_sups(ctx: BoundContext) -> JacobianSups:
     certified: list[tuple[float, float]] = []
     uncertified: list[str] = []
     domains: list[str] = []
-    how = ("interval arithmetic, branch and bound over t, p; ||J||_2 = max(1, "
-           "||J2||_2) <= max(1, min(||J2||_F, sqrt(||J2||_1 ||J2||_inf)))")
+    how = ("interval arithmetic, branch and bound over t (its sinusoids lifted to angles where "
+           "t_domain is t >= 0), p; ||J||_2 = max(1, ||J2||_2) <= max(1, min(||J2||_F, "
+           "sqrt(||J2||_1 ||J2||_inf)))")
     for ti, traj in enumerate(problem.trajectories):
         b = _Builder(problem, traj)
         e1 = ca.SX.sym("e1", 6)
@@ -459,7 +491,8 @@ def jacobian_sups(ctx: BoundContext) -> JacobianSups:
         FJi = b.fn("Ji", [e1], ca.vec(kin.J_inv_function()(eta)))
         # estimate: exact 2-norms at samples (not the Frobenius norms the bound uses)
         rng = np.random.default_rng(settings.seed + 11 + ti)
-        cols = sample_domain(Domain(tuple(blocks)), min(settings.samples, 20000), rng)
+        cols = sample_domain(Domain(tuple(estimate_window(FJ, blocks))),
+                             min(settings.samples, 20000), rng)
         n = cols[0].shape[1]
         Jv = np.asarray(FJ.map(n)(*cols)).T.reshape(n, 6, 6, order="F")
         Jiv = np.asarray(FJi.map(n)(*cols)).T.reshape(n, 6, 6, order="F")

@@ -248,6 +248,9 @@ def maximize_norm(
         if np.isfinite(upper) and upper - lower <= tol_rel * upper:
             return BBResult(upper, lower, argmax, evaluated, True, "converged" + note())
         take = min(batch, U.size, (max_boxes - evaluated) // 2)
+        if not np.any(can):
+            message = "nothing to split (the box is a point in every split dimension)"
+            break
         if take < 1:
             message = f"max_boxes={max_boxes} reached"
             break

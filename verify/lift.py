@@ -30,7 +30,8 @@ from typing import NamedTuple
 import casadi as ca
 from auvsym.verify.figures import ALL_TIME
 
-__all__ = ["N_MAX", "ALL_TIME", "AngleGroup", "Lifted", "lift_time", "horizon_domain"]
+__all__ = ["N_MAX", "ALL_TIME", "AngleGroup", "Lifted", "lift_time", "orbit_period",
+           "horizon_domain"]
 
 #: The largest harmonic number |n| of a shared-angle group: a larger one would make the
 #: enclosure over the angle oscillate n times and need that many more boxes.
@@ -111,16 +112,19 @@ _LINEAR = {ca.OP_ADD, ca.OP_SUB}
 _TRIG = {ca.OP_SIN, ca.OP_COS}
 
 
-def _analyse(F: ca.Function, t_index: int) -> tuple[list[float], bool]:
+def _analyse(F: ca.Function, t_index: int) -> tuple[list[float], bool, bool]:
     """First pass over F's instructions: the numeric frequencies of the sinusoids whose argument
-    is affine in t (with a numeric coefficient), and whether a parametric one exists."""
+    is affine in t (with a numeric coefficient), whether a parametric one exists, and whether
+    t remains once they are lifted (an output reached by t other than through them)."""
     info: dict[int, _Info] = {}
     freqs: list[float] = []
     parametric = False
+    remains = False
     for k in range(F.n_instructions()):
         op = F.instruction_id(k)
         ins, outs = list(F.instruction_input(k)), list(F.instruction_output(k))
         if op == ca.OP_OUTPUT:
+            remains = remains or info[ins[0]].dep
             continue
         if op == ca.OP_INPUT:
             if ins[0] == t_index:
@@ -141,7 +145,20 @@ def _analyse(F: ca.Function, t_index: int) -> tuple[list[float], bool]:
             info[outs[0]] = _Info(False, True, 0.0, None)
             continue
         info[outs[0]] = _propagate(op, a, b)
-    return freqs, parametric
+    return freqs, parametric, remains
+
+
+def orbit_period(F: ca.Function, t_index: int = 0) -> float | None:
+    """The time after which every lifted angle of F has covered its circle once: 2 pi over the
+    smallest base frequency, when F lifts (no t left), has numeric frequencies only, and at
+    least one; else None. Sampling t over [0, period] reaches every value a shared-angle group
+    takes, so estimates from there are attained values of the sup over t >= 0."""
+    if not F.is_a("SXFunction"):
+        F = F.expand()
+    freqs, parametric, remains = _analyse(F, t_index)
+    if remains or parametric or not any(freqs):
+        return None
+    return 2 * math.pi / min(base for base, _members in _group_numeric(freqs))
 
 
 def _propagate(op: int, a: _Info, b: _Info | None) -> _Info:
@@ -198,7 +215,7 @@ def lift_time(F: ca.Function, t_index: int = 0,
     """
     if not F.is_a("SXFunction"):
         F = F.expand()
-    freqs, _parametric = _analyse(F, t_index)
+    freqs, _parametric, _remains = _analyse(F, t_index)
     numeric = _group_numeric(freqs)
     harmonic: dict[float, tuple[int, int]] = {}
     for gi, (_base, members) in enumerate(numeric):

@@ -59,6 +59,8 @@ from auvsym.verify.sampling import (
 )
 from scipy.optimize import minimize
 
+from auvsym.control import network as nn
+
 __all__ = ["estimate", "weight_blocks", "nn_function", "structured_estimate",
            "ZETA_NAMES", "INSIDE", "X_S2_EXTREME"]
 
@@ -127,10 +129,17 @@ def estimate(ctx, b, name: str, salt: int) -> SupEstimate:
     |F_i| found, including the point rotated so that F lies along each axis (N_B and N_B_dot
     are equivariant under W_hat -> W_hat H, e2 -> H e2 for orthogonal H: F -> H F).
     """
-    from auvsym.verify.bounds import _est
+    from auvsym.verify.bounds import _est, estimate_window
 
     t0 = time.perf_counter()
     F, blocks = nn_function(ctx.problem, b, name)
+    # the closed forms bound these figures through sup ||gamma_d^(k)|| (zeta5 also through
+    # sup ||gamma_d||): where those hold for every t >= 0, sample time past the horizon too
+    jet = b.jet
+    parts = [nn.gamma_d_dot(jet), ca.vertcat(0, jet[:, 2], jet[:, 3], jet[:, 4])]
+    if name == "zeta5":
+        parts.append(nn.gamma_d(jet))
+    blocks = estimate_window(b.fn("gammas", [], ca.vertcat(*parts)), blocks)
     sampled = _est(ctx, F, blocks, salt)
     chunk = min(_BATCH, max(int(ctx.settings.samples), 1))
     polish = _POLISH if ctx.settings.multistart > 0 else 0
@@ -273,10 +282,10 @@ def _neurons(problem) -> np.ndarray:
     return np.unique([0, int(np.argmax(g))])
 
 
-def _coarse(problem, traj, rng: np.random.Generator
+def _coarse(problem, traj, rng: np.random.Generator, T: float
             ) -> tuple[_Cands, tuple[float, float, float]]:
-    """The coarse grid over (t, p) x x x psi x neuron, and its steps in t, x and psi."""
-    T = float(traj.horizon)
+    """The coarse grid over (t in [0, T], p) x x x psi x neuron, and its steps in t, x and
+    psi."""
     ts = np.linspace(0.0, T, _N_T)
     n_p = traj.n_parameters
     tp_t, tp_p = ts, np.zeros((n_p, ts.size))
@@ -366,7 +375,9 @@ def structured_estimate(problem, traj, F: ca.Function, blocks: list[Block], name
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
     zeta5 = name == "zeta5"
-    cands, (dt, dx, dpsi) = _coarse(problem, traj, rng)
+    # the sampled time window: the blocks' (a figure for every t >= 0 samples past the horizon)
+    T = float(cast(np.ndarray, blocks[0].hi)[0]) if blocks[0].name == "t" else traj.horizon
+    cands, (dt, dx, dpsi) = _coarse(problem, traj, rng, T)
     vals = _values(problem, traj, evaluator, F, cands, zeta5, chunk)
     n_eval = len(cands)
     keep = _distinct(cands, vals, _REFINE_KEEP, dt)
@@ -374,7 +385,7 @@ def structured_estimate(problem, traj, F: ca.Function, blocks: list[Block], name
     cvals = [float(vals[i]) for i in keep]
     h = 1.0
     for _ in range(3):  # three refinements, each grid a third as wide, all centres at once
-        grids = [_refine(c, float(traj.horizon), dt * h, dx * h, dpsi * h) for c in centres]
+        grids = [_refine(c, T, dt * h, dx * h, dpsi * h) for c in centres]
         if not grids:
             break
         allg = _Cands(np.concatenate([g.t for g in grids]),
@@ -397,7 +408,7 @@ def structured_estimate(problem, traj, F: ca.Function, blocks: list[Block], name
         best = [(float(max(vals[0], 0.0)), cands.take([0]))]
     runs = 0
     for k in range(min(polish, len(best))):  # on the rank-one family first: few coordinates
-        v, c, n = _polish_family(problem, traj, F, best[k][1], zeta5,
+        v, c, n = _polish_family(problem, traj, T, F, best[k][1], zeta5,
                                  (dt / 27, dx / 27, dpsi / 27))
         n_eval += n
         runs += 1
@@ -427,13 +438,12 @@ def structured_estimate(problem, traj, F: ca.Function, blocks: list[Block], name
                        extra={"method": "rank-one grid, refined, polished by local ascent"})
 
 
-def _polish_family(problem, traj, F: ca.Function, cand: _Cands, zeta5: bool,
+def _polish_family(problem, traj, T: float, F: ca.Function, cand: _Cands, zeta5: bool,
                    steps: tuple[float, float, float], maxfev: int = 300
                    ) -> tuple[float, _Cands, int]:
     """Nelder-Mead over the rank-one family's coordinates (t, x, psi and the trajectory
     parameters) from ``cand``, t and p clipped to their box: the refined grids stop a few
     1e-7 short of the family's maximum. Returns the value, the candidate, the evaluations."""
-    T = float(traj.horizon)
     n_p = traj.n_parameters
     lo = np.concatenate([[0.0], traj.box[:, 0] if n_p else []])
     hi = np.concatenate([[T], traj.box[:, 1] if n_p else []])

@@ -98,8 +98,7 @@ def _print_info(info: dict) -> None:
     print(f"               r(0)  = {_fmt_vec(ie['r'])}")
     print(f"               ||z(0)|| = {ie['z_norm']:.6g}  (z = [e1; e2; r])")
     reg = info["region"]
-    print(f"region         ||z|| <= R_op = {reg['R_op']:g}, ||r_dot|| <= {reg['r_dot_max']:g}, "
-          f"|cos(theta)| >= {reg['cos_min']:g}")
+    print(f"region         ||z|| <= R_op = {reg['R_op']:g}, |cos(theta)| >= {reg['cos_min']:g}")
 
 
 def _cmd_info(args) -> int:

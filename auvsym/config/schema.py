@@ -301,8 +301,10 @@ class RegionConfig(_Model):
     section 6)."""
 
     R_op: float = Field(..., gt=0, description="radius of ||z||, z = [e1; e2; r] (mixed units)")
-    r_dot_max: float = Field(..., gt=0, description="assumed bound on ||r_dot|| (needed for "
-                             "tau_d_ddot when tau_d depends on nu)")
+    r_dot_max: float | None = Field(
+        None, gt=0, description="no longer used (accepted for old configs): check-gains takes "
+        "r_dot from the closed-loop equation at each state of the region, and simulate reports "
+        "the largest ||r_dot|| of a run (docs/derivation.md D11)")
     cos_min: float = Field(1e-3, gt=0, lt=1, description="refuse |cos(theta)| below this")
 
 
