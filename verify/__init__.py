@@ -26,6 +26,7 @@ from auvsym.verify.registry import (
     Validation,
     estimate_bounds,
 )
+from auvsym.verify.sampled import sampled_condition
 from auvsym.verify.sampling import Evaluator
 
 __all__ = ["check_gains", "CheckResult", "estimate_bounds", "check", "Bounds", "Figure",
@@ -49,6 +50,9 @@ class CheckResult:
     config_path: str = ""
     #: actuator feasibility (:mod:`.actuation`), reported beside the conditions, never one
     actuation: dict | None = None
+    #: the sampled loop's necessary condition at simulation.rate (:mod:`.sampled`), beside the
+    #: conditions, never one (Theorem 2 is about continuous time)
+    sampled: dict | None = None
 
     @property
     def holds(self) -> bool:
@@ -74,6 +78,7 @@ class CheckResult:
             "assumptions": self.bounds.assumptions,
             "notes": v["notes"],
             "actuation": self.actuation,
+            "sampled": self.sampled,
             "settings": self.bounds.settings,
             "seconds": self.seconds,
         }
@@ -138,7 +143,7 @@ def check_gains(problem: Any, *, samples: int | None = None, seed: int | None = 
     actuation = actuator_feasibility(problem, samples=settings.samples, seed=settings.seed,
                                      evaluator=evaluator).to_dict()
     return CheckResult(bounds, verdict, suggested, time.perf_counter() - t0, registry,
-                       actuation=actuation)
+                       actuation=actuation, sampled=sampled_condition(problem))
 
 
 def _region_admits_35d(choices: dict, bounds: Bounds) -> dict:

@@ -11,6 +11,7 @@ import math
 from collections.abc import Iterator
 
 from auvsym.verify.registry import DEFAULT_REGISTRY, BoundSpec, Registry
+from auvsym.verify.sampled import outside_line as sampled_outside_line
 
 __all__ = ["terminal", "markdown", "write_json"]
 
@@ -97,6 +98,28 @@ def _actuation_lines(a: dict) -> tuple[str, list[tuple], list[str]]:
     return head, rows, lines
 
 
+def _sampled_lines(d: dict) -> tuple[str, list[str]]:
+    """(heading, lines) of the sampled-loop section (:mod:`auvsym.verify.sampled`)."""
+    sc = d["sampled"]
+    head = (f"Sampled controller at {_g(sc['rate'])} Hz (simulation.mode: {sc['mode']}; "
+            f"beside the conditions, not one of them: a NECESSARY condition from the "
+            f"linearised r dynamics, not a certificate of the sampled loop)")
+    state = "holds" if sc["holds"] else "FAILS"
+    lines = [f"fast mode lambda_max dt = {_g(sc['fast_mode'])} against the limit "
+             f"4 / (2 - alpha dt) = {_g(sc['limit'])} (dt = {_g(sc['dt'])} s): {state}, margin "
+             f"{_g(sc['margin'])}; it holds at rates above {_g(sc['rate_needed'])} Hz"]
+    if not sc["holds"]:
+        if d["verdict"] == "holds" and d["certain"]:
+            lines.append(sampled_outside_line(sc))
+        else:
+            lines.append(f"at {_g(sc['rate'])} Hz the sampled loop diverges near the trajectory "
+                         f"(and Theorem 2 does not certify the continuous one either)")
+    elif sc["mode"] == "sampled" and d["verdict"] == "holds" and d["certain"]:
+        lines.append("the sampled run is still outside the continuous certificate: this "
+                     "condition is necessary, not sufficient")
+    return head, lines
+
+
 def _sentence(line: str) -> str:
     line = line.strip()
     return line[:1].upper() + line[1:] + "."
@@ -162,6 +185,9 @@ def terminal(d: dict, registry: Registry | None = None) -> str:
         if rows:
             parts.append(_table(rows, _ACT_HEADER))
         parts += lines
+    if d.get("sampled") is not None:
+        head, lines = _sampled_lines(d)
+        parts += ["", head] + [f"  {ln}" for ln in lines]
     s = d["suggested"]
     parts.append("")
     parts.append(f"Suggested gains (same bounds, x{_g(s['margin'])} margin): alpha = "
@@ -230,6 +256,12 @@ def markdown(d: dict, registry: Registry | None = None) -> str:
                       f"**{a['message']}**", "", f"Note: {a['note']}."]
         else:
             parts.append(a["message"] + ".")
+    if d.get("sampled") is not None:
+        head, lines = _sampled_lines(d)
+        parts += ["", "## Sampled controller", "", head + ".", ""]
+        parts.append(_sentence(lines[0]))
+        for ln in lines[1:]:
+            parts += ["", f"**{ln}.**"]
     s = d["suggested"]
     parts += ["", "## Suggested gains", "",
               f"alpha = {_g(s['alpha'])}, beta = {_g(s['beta'])}, k_s = {_g(s.get('k_s'))} "
