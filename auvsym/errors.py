@@ -6,7 +6,8 @@ on stderr and the class's ``exit_code``. A traceback means a bug in auvsym.
 Exit codes of the ``auvsym`` command (the table is ``auvsym.cli.common.EXIT_CODES``): 0 ok or
 the conditions hold, 1 a condition of Theorem 2 fails (check-gains only), 2 usage or
 configuration error, 3 integrator failure, 4 compiler / code generation failure, 5 a prediction
-of the theorem failed along a run, 70 internal error (a bug; the traceback goes to a file).
+of the theorem failed along a run (a contradiction), 6 a run did not track and no certificate
+covers it, 70 internal error (a bug; the traceback goes to a file).
 """
 
 __all__ = [
@@ -17,6 +18,7 @@ __all__ = [
     "IntegrationError",
     "CodegenError",
     "PredictionError",
+    "TrackingError",
     "UsageError",
 ]
 
@@ -52,9 +54,19 @@ class CodegenError(AuvsymError):
 
 
 class PredictionError(AuvsymError):
-    """The simulation ran to its end but a prediction of Theorem 2 did not hold along it."""
+    """The simulation ran to its end but a prediction of Theorem 2 did not hold along it: a
+    contradiction (a bug, or an unsound certificate)."""
 
     exit_code = 5
+
+
+class TrackingError(AuvsymError):
+    """A run did not track (it diverged, left the operating region, or its final error is
+    above the threshold) and no certificate predicted otherwise: check-gains fails or is not
+    certain, there are no check-gains results, or the run is outside the certificate (the
+    sampled controller, an ocean current, a saturated thruster). Not a contradiction."""
+
+    exit_code = 6
 
 
 class UsageError(AuvsymError, ValueError):

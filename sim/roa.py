@@ -29,8 +29,12 @@ region.R_op on the output grid) and its final-window max |e1_i| is below
 
 Per radius: runs, converged, the fraction and its one-sided 95 % Clopper-Pearson lower bound.
 For a certified config (check-gains verdict holds and is certain) every run that starts inside
-the certified radius is a prediction of Theorem 2: it gets a full diagnostic run checked by
-:func:`auvsym.sim.validate.validate`, and any failure is a *contradiction*.
+the certified radius is a prediction of Theorem 2 in continuous mode: it gets a full diagnostic
+run checked by :func:`auvsym.sim.validate.validate`, and any failure is a *contradiction*. In
+sampled mode the certificate does not cover the runs (Theorem 2 is about the continuous law;
+check-gains' ``sampled`` section is a necessary condition only): a run inside the certified
+radius that does not converge is *outside the certificate (sampled at R Hz)*, counted and
+named, not a contradiction (``auvsym roa`` exits 6).
 
 The per-process memo :func:`radius_map_for` keeps one :class:`RadiusMap` per (config hash,
 trajectory, compile) in ``_RADIUS_MAPS``, as :mod:`auvsym.sim.montecarlo` keeps kernels.
@@ -458,6 +462,14 @@ def run_roa(source: ProblemSource, engine: Engine, settings: KernelSettings, *, 
     table = _table(radii, runs, s_floor, mapped, items, settings.e1_threshold)
     contradictions, unresolved, n_checked = _contradictions(source, engine, settings, runs,
                                                             cert, check, check_source, failed)
+    outside, sampled = _outside_certificate(pb, settings, runs, cert, check)
+    for row in table:
+        n_out = sum(1 for d in outside if d["radius"] == row["radius"])
+        row["outside_certificate"] = n_out
+        if n_out:
+            row["note"] = "; ".join(x for x in (row["note"], f"{n_out} run(s) inside the "
+                                                f"certified radius did not converge: "
+                                                f"{outside_label(settings)}") if x)
     return {
         "certified_radius": cert,
         "uncertified_radius": None if cert is not None else raw,
@@ -474,11 +486,18 @@ def run_roa(source: ProblemSource, engine: Engine, settings: KernelSettings, *, 
         "failed_tasks": failed,
         "contradictions": contradictions,
         "unresolved": unresolved,
+        "outside_certificate": outside,
+        "outside_certificate_label": outside_label(settings) if sampled else None,
+        "sampled_condition": sampled,
         "theorem_checked_runs": n_checked,
         "theorem_checks_note": (
             "no certified radius: Theorem 2 predicts nothing for these runs" if cert is None
             else "no check-gains result" if check is None
-            else "not checked in sampled mode: Theorem 2 is about the continuous law"
+            else f"{outside_label(settings)}: Theorem 2 certifies the continuous law only, and "
+                 f"check-gains' condition of the sampled loop is necessary, not sufficient "
+                 f"(it {'holds' if sampled and sampled['holds'] else 'FAILS'} at "
+                 f"{settings.rate:g} Hz); a run inside the certified radius that does not "
+                 f"converge is counted under `outside_certificate`, not a contradiction"
             if settings.mode != "continuous" else
             "every run with s <= the certified radius: fast-kernel convergence and a full "
             "diagnostic run checked by sim/validate.py"),
@@ -582,6 +601,37 @@ def _contradictions(source, engine, settings, runs, cert, check, check_source, f
     return out, unresolved, len(inside)
 
 
+def outside_label(settings: KernelSettings) -> str:
+    """"outside the certificate (sampled at R Hz)"."""
+    return f"outside the certificate (sampled at {settings.rate:g} Hz)"
+
+
+def _outside_certificate(pb, settings, runs, cert, check) -> tuple[list[dict], dict | None]:
+    """The runs inside the certified radius that did not converge in a mode the certificate
+    does not cover (sampled), and the sampled loop's necessary condition at the rate
+    (check-gains' ``sampled`` section when it is for this rate, else computed)."""
+    if cert is None or check is None or settings.mode == "continuous":
+        return [], None
+    from auvsym.verify.sampled import sampled_condition
+
+    sec = check.get("sampled")
+    if not (isinstance(sec, dict) and sec.get("rate") is not None
+            and math.isclose(float(sec["rate"]), float(settings.rate), rel_tol=1e-12)):
+        sec = sampled_condition(pb, settings.rate)
+    sampled = {k: sec.get(k) for k in ("rate", "dt", "fast_mode", "limit", "holds", "margin",
+                                       "rate_needed", "method")}
+    out = []
+    for d in runs:
+        if d.get("reached") and d["s"] <= cert * (1 + 1e-12) and not d["converged"]:
+            why = (f"did not converge: {d.get('message') or ''}".rstrip(": ")
+                   if not d.get("success") else
+                   f"did not converge: max ||z|| {d['max_z']:.4g} (R_op {pb.region.R_op:g}), "
+                   f"final max |e1| {d['final_e1_max']:.4g} (threshold "
+                   f"{settings.e1_threshold:g})")
+            out.append(_contradiction(d, [why], "kernel"))
+    return out, sampled
+
+
 def _contradiction(d: dict, reasons: list[str], by: str) -> dict:
     return {"radius": d["radius"], "radius_index": d["radius_index"],
             "run_index": d["run_index"], "seed": d["seed"], "s": d["s"], "e1_0": d["e1_0"],
@@ -616,7 +666,7 @@ def to_json(result: dict) -> str:
 
 
 _TABLE_KEYS = ("radius", "runs", "converged", "fraction", "lower95", "worst_final_e1",
-               "tracked", "note")
+               "tracked", "outside_certificate", "note")
 
 
 def _fmt_cell(v):

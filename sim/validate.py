@@ -24,16 +24,25 @@ Along the run, on the output grid:
   threshold (docs/simulate.md explains the default).
 
 Without check-gains results (None) the comparisons that need them are marked "n/a" and say so.
+
+The outcome (:func:`judge`, docs/simulate.md "Outcome"): ``failed`` when a prediction failed
+(a contradiction), ``did not track`` when the run diverged, left the region or ended above the
+threshold with no certificate behind it, ``outside the certificate`` when check-gains certifies
+the loop but not this run of it (the sampled controller, an ocean current, a saturated
+thruster), else ``held``.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from scipy.integrate import cumulative_trapezoid
 
 from auvsym.analysis.ideal_weights import fit_output_layer, gammas, logistic
 
-__all__ = ["E1_THRESHOLD", "FINAL_WINDOW", "validate", "ideal_weights"]
+__all__ = ["E1_THRESHOLD", "FINAL_WINDOW", "OUTCOMES", "DID_NOT_TRACK", "OUTSIDE", "validate",
+           "judge", "not_tracking", "sampled_status", "ideal_weights"]
 
 #: Default e1 -> 0 threshold on max |e1_i| over the final window [m or rad] (docs/simulate.md).
 E1_THRESHOLD = 1e-3
@@ -67,8 +76,11 @@ def _row(check, realized, predicted, holds, note, predicted_by_theorem=True, met
             "predicted_by_theorem": predicted_by_theorem, "note": note, "method": method}
 
 
-def _against(check, realized, fig, label, warnings):
-    """Compare a realized sup with a check-gains figure {value, method, estimate, bound}."""
+def _against(check, realized, fig, label, warnings, region_ok: bool = True):
+    """Compare a realized sup with a check-gains figure {value, method, estimate, bound}.
+
+    Outside the region (``region_ok`` False) the figures do not apply: a realized value above
+    one is listed as not applicable (``applies`` False), never as a violated bound."""
     if fig is None:
         return _row(check, realized, None, None, "n/a: no check-gains figure")
     value, method = fig.get("value"), fig.get("method", "estimate")
@@ -76,6 +88,12 @@ def _against(check, realized, fig, label, warnings):
         return _row(check, realized, None, None, f"n/a: {label} has no value")
     holds = bool(realized <= value)
     note = f"{label} ({method})"
+    if not holds and not region_ok:
+        row = _row(check, realized, value, holds,
+                   f"not applicable: realized {realized:.4g} > {label} ({method}) "
+                   f"{value:.4g}, but the run left the region the figure holds on",
+                   method=method)
+        return {**row, "applies": False}
     if not holds:
         if method == "estimate":
             note = f"ESTIMATE WRONG: realized {realized:.4g} > {label} estimate {value:.4g}"
@@ -105,7 +123,8 @@ def _norms(a: np.ndarray) -> np.ndarray:
     return np.abs(a) if a.ndim == 1 else np.linalg.norm(a, axis=1)
 
 
-def _hook_row(key: str, fig: dict, bounds: dict, series: dict, warnings: list[str]) -> dict:
+def _hook_row(key: str, fig: dict, bounds: dict, series: dict, warnings: list[str],
+              region_ok: bool = True) -> dict:
     """The row of one figure from its validation hook (``auvsym.verify.registry.Validation``
     as data: signal, statistic, label, params)."""
     hook = fig["validation"]
@@ -116,14 +135,14 @@ def _hook_row(key: str, fig: dict, bounds: dict, series: dict, warnings: list[st
     if missing:
         return _row(label, None, None, None, f"n/a: the run has no signal {', '.join(missing)}")
     if statistic == "sup_norm":
-        return _against(label, _norms(series[signal]).max(), fig, key, warnings)
+        return _against(label, _norms(series[signal]).max(), fig, key, warnings, region_ok)
     if statistic == "sup_norm_minus":
         other = (bounds.get(params.get("figure")) or {}).get("value")
         if other is None:
             return _row(label, _norms(series[signal]).max(), None, None,
                         f"n/a: no {params.get('figure')} (realized: sup ||{signal}||)")
         realized = (_norms(series[signal]) - other * _norms(series[params["signal"]])).max()
-        return _against(label, realized, fig, key, warnings)
+        return _against(label, realized, fig, key, warnings, region_ok)
     if statistic == "sup_ratio_to_curve":
         if not fig.get("s"):
             return _row(label, None, None, None, f"n/a: no {key} table")
@@ -133,7 +152,7 @@ def _hook_row(key: str, fig: dict, bounds: dict, series: dict, warnings: list[st
         ratio[mask] = _norms(series[signal])[mask] / (_rho_at(fig, a[mask]) * a[mask])
         return _against(label, ratio.max(), {"value": 1.0,
                                              "method": fig.get("method", "estimate")},
-                        key, warnings)
+                        key, warnings, region_ok)
     return _row(label, None, None, None, f"n/a: unknown statistic {statistic!r}")
 
 
@@ -181,15 +200,38 @@ def validate(result, series: dict, check: dict | None, *, check_source: str = ""
         if np.any((uc < T.u_min - 1e-12) | (uc > T.u_max + 1e-12)):
             outside.append("a thruster saturated, so the applied tau is not the commanded one")
     certain = bool((check or {}).get("certain"))
-    theorem_applies = verdict == "holds" and certain and not outside
+    certified = verdict == "holds" and certain
+    sampled = sampled_status(result, check) if result.mode == "sampled" else None
+    if sampled is not None:
+        outside.append(sampled["reason"])
+    theorem_applies = certified and not outside
     if verdict == "holds" and not certain:
         outside.append("the check-gains verdict `holds` is not certain (it rests on estimates)")
     nrm = lambda a: np.linalg.norm(a, axis=1)  # noqa: E731
+    zn = series["z_norm"]
+
+    # operating region (config, no check-gains needed); first, since the figures apply only
+    # inside it
+    region = [_row("max ||z|| <= R_op", zn.max(), reg.R_op, bool(zn.max() <= reg.R_op),
+                   "operating region (config region.R_op)")]
+    rd = nrm(series["r_dot"]).max()
+    region.append(_row("max ||r_dot|| <= r_dot_max", rd, reg.r_dot_max,
+                       bool(rd <= reg.r_dot_max), "assumption (config region.r_dot_max)"))
+    cmin = np.abs(np.cos(series["eta"][:, 4])).min()
+    region.append(_row("min |cos(theta)| >= cos_min", cmin, reg.cos_min,
+                       bool(cmin >= reg.cos_min), "Euler singularity guard", True))
+    c = prob.controller
+    for name, key, ball in (("W_hat", "W_norm", c.W_B), ("V_hat", "V_norm", c.V_B)):
+        m2 = float(series[key].max() ** 2)
+        region.append(_row(f"max ||{name}||_F^2 <= {name[0]}_B", m2, ball,
+                           bool(m2 <= ball * (1 + 1e-9)), "projection ball (Property 3)"))
+    region_ok = all(r["holds"] is not False for r in region)
 
     # every check-gains figure that carries a validation hook, in the result's order
     hooked = [(k, f) for k, f in bounds.items() if isinstance(f, dict) and f.get("validation")]
     for key, fig in hooked:
-        rows.append({**_hook_row(key, fig, bounds, series, warnings), "kind": "bound"})
+        rows.append({**_hook_row(key, fig, bounds, series, warnings, region_ok),
+                     "kind": "bound"})
     if check is None or not hooked:
         why = (f"no check-gains results ({check_source or 'none'})" if check is None else
                "the check-gains results carry no validation hooks (bounds.<figure>.validation; "
@@ -198,27 +240,13 @@ def validate(result, series: dict, check: dict | None, *, check_source: str = ""
                             None, f"n/a: {why}"), "kind": "bound"})
         if check is not None:
             warnings.append(why)
-    zn = series["z_norm"]
-
-    # operating region (config, no check-gains needed)
-    rows.append(_row("max ||z|| <= R_op", zn.max(), reg.R_op, bool(zn.max() <= reg.R_op),
-                     "operating region (config region.R_op)"))
-    rd = nrm(series["r_dot"]).max()
-    rows.append(_row("max ||r_dot|| <= r_dot_max", rd, reg.r_dot_max, bool(rd <= reg.r_dot_max),
-                     "assumption (config region.r_dot_max)"))
-    cmin = np.abs(np.cos(series["eta"][:, 4])).min()
-    rows.append(_row("min |cos(theta)| >= cos_min", cmin, reg.cos_min, bool(cmin >= reg.cos_min),
-                     "Euler singularity guard", True))
-    c = prob.controller
-    for name, key, ball in (("W_hat", "W_norm", c.W_B), ("V_hat", "V_norm", c.V_B)):
-        m2 = float(series[key].max() ** 2)
-        rows.append(_row(f"max ||{name}||_F^2 <= {name[0]}_B", m2, ball,
-                         bool(m2 <= ball * (1 + 1e-9)), "projection ball (Property 3)"))
-    for r in rows[-5:]:
+    for r in region:
         r["kind"] = "region"
+        r["predicted_by_theorem"] = theorem_applies
         if r["holds"] is False:
             warnings.append(f"the run left the region check-gains assumed: {r['check']} "
                             f"(realized {r['realized']:.4g}, limit {r['predicted']:.4g})")
+    rows += region
 
     # P(t) >= 0 and V(t) non-increasing
     fit_rms = None
@@ -258,57 +286,103 @@ def validate(result, series: dict, check: dict | None, *, check_source: str = ""
     e1max = float(np.abs(series["e1"][win]).max()) if win.any() else float("nan")
     rows.append(_row(f"e1 -> 0: max |e1_i| over t >= {(1 - final_window) * horizon:.4g} s",
                      e1max, e1_threshold, bool(e1max <= e1_threshold),
-                     "final window; threshold from docs/simulate.md", True))
+                     "final window; threshold from docs/simulate.md", theorem_applies))
     rows[-1]["kind"] = "convergence"
     if check is None:
         warnings.append(f"no check-gains results ({check_source}): the zeta/rho comparisons "
                         "and the P/V checks were skipped")
     for why in outside:
-        warnings.append(f"Theorem 2's P(t) and V(t) predictions do not apply to this run: {why}")
+        warnings.append(f"Theorem 2's predictions do not apply to this run: {why}")
     outcome, failures, unchecked = judge(rows, theorem_applies)
+    untracked = not_tracking(rows)
+    if outcome != "failed" and untracked:
+        outcome = OUTSIDE if certified and outside else DID_NOT_TRACK
     return {"rows": rows, "warnings": warnings, "verdict": verdict,
             "outcome": outcome, "failures": failures, "not_applicable": unchecked,
-            "check_source": check_source, "ideal_weight_fit_rms": fit_rms,
+            "not_tracking": untracked, "outside_certificate": outside if certified else [],
+            "sampled": sampled, "check_source": check_source, "ideal_weight_fit_rms": fit_rms,
             "e1_threshold": e1_threshold, "final_window": final_window}
 
 
+#: The run did not track and no certificate is behind it (docs/simulate.md, "Outcome").
+DID_NOT_TRACK = "did not track"
+#: The run did not track; check-gains certifies the loop, but not this run of it (sampled
+#: mode, an ocean current, a saturated thruster).
+OUTSIDE = "outside the certificate"
+#: Every outcome a theorem table can have; ``simulate`` adds "not checked" and "integrator
+#: failed".
+OUTCOMES = ("held", "failed", DID_NOT_TRACK, OUTSIDE)
+
+
+def _fmt_row(r: dict) -> str:
+    got = "n/a" if r["realized"] is None else f"{r['realized']:.4g}"
+    lim = "n/a" if r["predicted"] is None else f"{r['predicted']:.4g}"
+    return f"{r['check']} (realized {got}, limit {lim})"
+
+
+def not_tracking(rows: list[dict]) -> list[str]:
+    """The convergence and region rows that did not hold (the run did not track)."""
+    return [_fmt_row(r) for r in rows
+            if r["holds"] is False and r.get("kind") in ("convergence", "region")]
+
+
+def sampled_status(result, check: dict | None) -> dict:
+    """The sampled run against the sampled loop's necessary condition (check-gains' section
+    ``sampled`` when it was computed at the run's rate, else computed here): ``rate``,
+    ``holds``, ``fast_mode``, ``limit``, ``source`` and ``reason`` (why the continuous
+    certificate does not cover the run)."""
+    rate = float(result.options.get("rate"))
+    sec = (check or {}).get("sampled")
+    source = "check-gains"
+    if not (isinstance(sec, dict) and sec.get("rate") is not None
+            and math.isclose(float(sec["rate"]), rate, rel_tol=1e-12)):
+        from auvsym.verify.sampled import sampled_condition
+
+        sec = sampled_condition(result.closed_loop.problem, rate)
+        source = f"computed at {rate:g} Hz"
+    holds = bool(sec["holds"])
+    cond = (f"its necessary condition holds (fast mode {sec['fast_mode']:.4g} < "
+            f"{float(sec['limit']):.4g}), which certifies nothing" if holds else
+            f"its necessary condition FAILS (fast mode lambda_max dt = {sec['fast_mode']:.4g} "
+            f">= {float(sec['limit']):.4g}): the sampled loop diverges near the trajectory")
+    return {"rate": rate, "holds": holds, "fast_mode": sec["fast_mode"], "limit": sec["limit"],
+            "source": source,
+            "reason": f"sampled at {rate:g} Hz: Theorem 2 certifies the continuous law only; "
+                      f"{cond}"}
+
+
 def judge(rows: list[dict], theorem_applies: bool) -> tuple[str, list[str], list[str]]:
-    """The run's outcome from the theorem table: ``("held" | "failed", failures, n/a)``.
+    """The run's contradictions of what was predicted: ``("held" | "failed", failures, n/a)``.
 
-    A row that did not hold is a *failed prediction* when:
+    A row that did not hold is a *failed prediction* (a contradiction: a bug or an unsound
+    certificate) when:
 
-    * ``convergence``: e1 did not settle below the threshold (the run diverged or did not
-      track);
-    * ``region``: the run left the operating region or broke an assumption check-gains'
-      figures are computed on (R_op, r_dot_max, cos_min, the weight balls);
+    * ``convergence`` and ``region``: e1 did not settle below the threshold, or the run left
+      the operating region or broke an assumption check-gains' figures are computed on
+      (R_op, r_dot_max, cos_min, the weight balls), when a certificate covers the run
+      (``theorem_applies``: check-gains holds for certain, continuous mode, no ocean current,
+      no thruster saturated). Otherwise such a run *did not track* (:func:`not_tracking`),
+      which is no contradiction;
     * ``bound``: a realized value exceeded a *certified* figure (method ``bound`` or
       ``exact``) while the run stayed inside the region: a contradiction between the bounds and
-      the run. Above an *estimate* it is only a warning (an estimate is a lower bound of the
-      sup). Outside the region the figures do not apply and the row is listed as not applicable;
-    * ``lyapunov``: P(t) < 0 or V(t) rising, when the conditions (35) hold for certain and the run
-      is the system of the proof (no ocean current, no thruster saturated); otherwise Theorem 2
-      predicts neither.
+      the run, whatever the verdict and the mode (a figure bounds a function over the region).
+      Above an *estimate* it is only a warning (an estimate is a lower bound of the sup).
+      Outside the region the figures do not apply and the row is listed as not applicable;
+    * ``lyapunov``: P(t) < 0 or V(t) rising, when a certificate covers the run; otherwise
+      Theorem 2 predicts neither.
     """
-    region_ok = all(r["holds"] is not False for r in rows if r.get("kind") == "region")
     failures: list[str] = []
     unchecked: list[str] = []
-
-    def fmt(r):
-        got = "n/a" if r["realized"] is None else f"{r['realized']:.4g}"
-        lim = "n/a" if r["predicted"] is None else f"{r['predicted']:.4g}"
-        return f"{r['check']} (realized {got}, limit {lim})"
-
     for r in rows:
         if r["holds"] is not False:
             continue
         kind = r.get("kind")
-        if kind in ("convergence", "region"):
-            failures.append(fmt(r))
+        if kind in ("convergence", "region", "lyapunov"):
+            if theorem_applies:
+                failures.append(_fmt_row(r))
         elif kind == "bound":
             if r.get("method") in ("bound", "exact"):
-                (failures if region_ok else unchecked).append(fmt(r))
-        elif kind == "lyapunov" and theorem_applies:
-            failures.append(fmt(r))
+                (unchecked if r.get("applies") is False else failures).append(_fmt_row(r))
     return ("failed" if failures else "held"), failures, unchecked
 
 

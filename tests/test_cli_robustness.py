@@ -27,6 +27,7 @@ from auvsym.errors import (
     ModelError,
     PredictionError,
     SingularityError,
+    TrackingError,
     UsageError,
 )
 
@@ -68,13 +69,15 @@ def test_every_error_class_has_its_exit_code():
                                   UsageError)] == [2] * 5
     assert IntegrationError.exit_code == 3 and CodegenError.exit_code == 4
     assert PredictionError.exit_code == 5 and issubclass(PredictionError, AuvsymError)
-    assert set(EXIT_CODES) == {0, 1, 2, 3, 4, 5, 70, 130}
+    assert TrackingError.exit_code == 6 and issubclass(TrackingError, AuvsymError)
+    assert set(EXIT_CODES) == {0, 1, 2, 3, 4, 5, 6, 70, 130}
 
 
 @pytest.mark.parametrize("exc,code", [(ConfigError("gains.k1: bad"), 2),
                                       (IntegrationError("t = 1 s"), 3),
                                       (CodegenError("no C compiler"), 4),
-                                      (PredictionError("e1 -> 0 failed"), 5)])
+                                      (PredictionError("e1 -> 0 failed"), 5),
+                                      (TrackingError("did not track"), 6)])
 def test_an_auvsym_error_is_one_line_and_its_exit_code(monkeypatch, exc, code):
     import auvsym.problem
 

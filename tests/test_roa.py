@@ -194,7 +194,7 @@ def test_theorem_task_reproduces_simulate_table(tmp_path, check_json):
     assert got["failures"] == table["failures"]
     assert [(r["check"], r["holds"]) for r in got["rows"]] == \
         [(r["check"], r["holds"]) for r in table["rows"]]
-    assert code == (0 if not table["failures"] else 5)
+    assert code == {"held": 0, "failed": 5, "did not track": 6}[table["outcome"]]
 
 
 def test_roa_failed_task_exit_3_with_partial_results(tmp_path, capsys, monkeypatch, check_json):
@@ -236,9 +236,15 @@ def test_contradiction_reported_exit_5(tmp_path, capsys, monkeypatch, check_json
     import auvsym.sim.roa as roa_mod
 
     monkeypatch.setattr(roa_mod, "certified_radius", lambda check: (1890.0, 1890.0))
+    # and the verdict with it: the full diagnostic run predicts only what a holding, certain
+    # verdict covers
+    cert = json.loads(check_json.read_text())
+    cert.update(verdict="holds", certain=True)
+    certified = tmp_path / "certified.json"
+    certified.write_text(json.dumps(cert))
     out = tmp_path / "roa"
     code = main(["roa", str(PAPER), "--samples", "2", "--horizon", "1", "--radii",
-                 "1889,1895", "--scheduler", "synchronous", "--check-json", str(check_json),
+                 "1889,1895", "--scheduler", "synchronous", "--check-json", str(certified),
                  "--quiet", "--out", str(out)])
     assert code == 5
     err = capsys.readouterr().err

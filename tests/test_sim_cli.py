@@ -38,10 +38,12 @@ def test_simulate_writes_series_summary_figures_and_table(run_cli, tmp_path):
     out = tmp_path / "run"
     proc = run_cli("simulate", PAPER_CONFIG, "--out", out, "--horizon", "4",
                    "--check-json", check, "--svg")
-    # 4 s is too short for e1 to settle: the one failed prediction, exit 5, outputs written
-    assert proc.returncode == 5, proc.stderr
-    failures = json.loads((out / "summary.json").read_text())["failures"]
-    assert len(failures) == 1 and failures[0].startswith("e1 -> 0"), failures
+    # 4 s is too short for e1 to settle, and check-gains' verdict fails (no certificate): the
+    # run did not track, exit 6 (no contradiction), outputs written
+    assert proc.returncode == 6, proc.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["failures"] == [] and s["verdict"] == "did not track"
+    assert len(s["not_tracking"]) == 1 and s["not_tracking"][0].startswith("e1 -> 0"), s
     assert "theorem checks" in proc.stdout and "sup ||N_d|| <= zeta1" in proc.stdout
     for name in ("timeseries.npz", "timeseries.csv", "summary.json", "W_hat0.csv", "V_hat0.csv",
                  "fig2_tracking_errors.png", "fig2_tracking_errors.svg", "control.png",
@@ -80,13 +82,16 @@ def test_integrator_failure_exits_3_with_partial_results(run_cli, tmp_path):
     assert data["t"].tolist() == [0.0]
 
 
-def test_diverging_sampled_loop_exits_3_with_partial_results(run_cli, tmp_path):
-    """At 1 Hz the paper's gains destabilise the sampled loop: non-finite state -> exit 3."""
+def test_diverging_sampled_loop_exits_6_with_partial_results(run_cli, tmp_path):
+    """At 1 Hz the paper's gains destabilise the sampled loop: the state becomes non-finite,
+    the discrete loop diverged (not an integrator failure) and nothing certifies it: exit 6."""
     out = tmp_path / "diverge"
     proc = run_cli("simulate", PAPER_CONFIG, "--out", out, "--mode", "sampled", "--rate", "1",
                    "--horizon", "50", "--output-dt", "2", "--no-validate", "--no-compile")
-    assert proc.returncode == 3, proc.stderr
+    assert proc.returncode == 6, proc.stderr
     assert "non-finite" in proc.stderr and "--rate" in proc.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["verdict"] == "did not track" and s["success"] is False
     data = np.load(out / "timeseries.npz")
     assert 0 < data["t"][-1] < 50 and np.all(np.isfinite(data["x"]))
     assert (out / "fig2_tracking_errors.png").is_file()
@@ -134,7 +139,7 @@ def test_config_sets_the_method_and_the_e1_check(run_cli, tmp_path, paper_config
     check = tmp_path / "check.json"
     check.write_text(json.dumps(None))
     proc = run_cli("simulate", cfg, "--out", out, "--horizon", "2", "--check-json", check)
-    assert proc.returncode == 5, proc.stderr  # e1 above 1e-9: a failed prediction
+    assert proc.returncode == 6, proc.stderr  # e1 above 1e-9 with no certificate: exit 6
     summary = json.loads((out / "summary.json").read_text())
     assert summary["run"]["method"] == "bdf"
     row = next(r for r in summary["theorem_checks"]["rows"] if r["check"].startswith("e1 -> 0"))

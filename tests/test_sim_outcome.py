@@ -1,6 +1,7 @@
 """simulate's outcome: summary.json `success`/`verdict` reflect the theorem table; a failed
-prediction exits 5 (a diverged run, a certified bound exceeded); `info` warns about a desired
-pitch through 90 degrees. Driven through the CLI on real files and real check-gains output."""
+prediction exits 5 (a certified bound exceeded); a run that does not track with no certificate
+behind it exits 6; `info` warns about a desired pitch through 90 degrees. Driven through the CLI
+on real files and real check-gains output."""
 
 from __future__ import annotations
 
@@ -68,7 +69,7 @@ def test_certified_bound_exceeded_exits_5_and_estimate_only_warns(run_cli, tmp_p
     assert s["verdict"] == "held" and "ESTIMATE WRONG" in proc.stdout
 
 
-def test_pitch_through_90_degrees_warns_in_info_and_exits_5(run_cli, tmp_path,
+def test_pitch_through_90_degrees_warns_in_info_and_exits_6(run_cli, tmp_path,
                                                             paper_config_dict):
     d = copy.deepcopy(paper_config_dict)
     d["trajectories"][0]["eta_d"][4] = "t/20"  # theta_d = 90 deg at t = 31.4 s
@@ -80,9 +81,11 @@ def test_pitch_through_90_degrees_warns_in_info_and_exits_5(run_cli, tmp_path,
     assert info.returncode == 0
     assert "reaches the pitch singularity at t = 31.4" in info.stdout, info.stdout
     proc, s = _simulate(run_cli, tmp_path, cfg)
-    assert proc.returncode in (3, 5), proc.stderr  # diverged: a failed prediction (or the
-    assert s["success"] is False                    # integrator gave up first: exit 3)
-    if proc.returncode == 5:
-        assert s["verdict"] == "failed"
-        assert any(f.startswith("e1 -> 0") for f in s["failures"])
-        assert any("cos(theta)" in f for f in s["failures"])
+    # diverged with check-gains failing: did not track, exit 6 (or the integrator gave up
+    # first: exit 3)
+    assert proc.returncode in (3, 6), proc.stderr
+    assert s["success"] is False
+    if proc.returncode == 6:
+        assert s["verdict"] == "did not track" and s["failures"] == []
+        assert any(f.startswith("e1 -> 0") for f in s["not_tracking"])
+        assert any("cos(theta)" in f for f in s["not_tracking"])

@@ -33,7 +33,11 @@ EXIT_CODES: dict[int, str] = {
     2: "usage or configuration error: one line on stderr naming the key or argument",
     3: "the integrator failed (partial results are written first)",
     4: "the C compiler or code generation failed",
-    5: "the simulation ran but a prediction of Theorem 2 failed along it",
+    5: "a prediction of Theorem 2 failed along a run (a contradiction: a bug or an unsound "
+       "certificate)",
+    6: "a run did not track (diverged, left the region, final error above the threshold) "
+       "and no certificate covers it (check-gains fails or is not certain, no results, or "
+       "outside the certificate, e.g. sampled)",
     70: "internal error (a bug): one line naming the file with the traceback "
         "(--traceback prints it)",
     130: "interrupted (Ctrl-C)",
@@ -41,13 +45,13 @@ EXIT_CODES: dict[int, str] = {
 
 #: The statuses each command can end with.
 COMMAND_EXIT_CODES: dict[str | None, tuple[int, ...]] = {
-    None: (0, 1, 2, 3, 4, 5, 70, 130),
+    None: (0, 1, 2, 3, 4, 5, 6, 70, 130),
     "info": (0, 2, 70, 130),
     "check-gains": (0, 1, 2, 4, 70, 130),
-    "simulate": (0, 2, 3, 4, 5, 70, 130),
+    "simulate": (0, 2, 3, 4, 5, 6, 70, 130),
     "codegen": (0, 2, 4, 70, 130),
     "design": (0, 1, 2, 4, 70, 130),
-    "roa": (0, 2, 3, 4, 5, 70, 130),
+    "roa": (0, 2, 3, 4, 5, 6, 70, 130),
     "sweep": (0, 2, 3, 4, 70, 130),
     "compare": (0, 2, 3, 4, 70, 130),
 }

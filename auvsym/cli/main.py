@@ -3,7 +3,8 @@
 Exit codes (:data:`auvsym.cli.common.EXIT_CODES`): 0 success (check-gains: every condition
 holds), 1 a condition of Theorem 2 fails, 2 usage or configuration error (one line naming the
 key or argument; argparse's usage errors too), 3 integration failure, 4 code generation /
-compiler failure, 5 a prediction failed along a simulation, 70 internal error, 130 interrupted.
+compiler failure, 5 a prediction failed along a simulation (a contradiction), 6 a run did not
+track and no certificate covers it, 70 internal error, 130 interrupted.
 An :class:`~auvsym.errors.AuvsymError` becomes one line on stderr and its ``exit_code``; any
 other exception is a bug: one line saying so and naming the file the traceback was written to
 (``$AUVSYM_CACHE`` if set, else the system temp folder), or the traceback itself with

@@ -8,7 +8,9 @@ runs.csv and roa.png.
 Exit codes: 0 done; 2 usage or configuration error (``--out`` and ``--check-json`` are checked
 before any work); 3 a task failed for good, or the integrator could not finish a run inside the
 certified radius (its prediction is then unchecked; the results are written first); 5 a run
-inside the certified radius contradicts Theorem 2 (all outputs are written first).
+inside the certified radius contradicts Theorem 2 (all outputs are written first); 6 a run
+inside the certified radius did not converge in a mode the certificate does not cover (sampled:
+"outside the certificate (sampled at R Hz)"; counted and named, outputs written first).
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import sys
 from pathlib import Path
 
 from auvsym.cli.common import add_config_command, positive_float
-from auvsym.errors import ConfigError, IntegrationError, PredictionError
+from auvsym.errors import ConfigError, IntegrationError, PredictionError, TrackingError
 
 __all__ = ["register", "parse_radii"]
 
@@ -78,7 +80,8 @@ def register(subparsers) -> None:
         "Simulate N runs per radius from random initial errors scaled to the radius s of "
         "Theorem 2 (s = ||y(0)|| sqrt(2 max(m_high/2, 1) / min(1, m_low))), on Dask; write "
         "roa.json, roa.csv, runs.csv and roa.png. Runs inside a certified radius are checked "
-        "against the theorem's predictions (exit 5 on a contradiction).",
+        "against the theorem's predictions (exit 5 on a contradiction; exit 6 when, in "
+        "sampled mode, which the certificate does not cover, such a run does not converge).",
         out_help="output directory (created)")
     p.add_argument("--samples", type=_positive_int, default=100, metavar="N",
                    help="runs per radius (default 100)")
@@ -156,6 +159,11 @@ def _run(args) -> int:
               f"certified radius could not be checked (seed {c['seed']}, eta(0) = "
               f"{_vec(c['eta0'])}, nu(0) = {_vec(c['nu0'])}): {'; '.join(c['reasons'])}",
               file=sys.stderr)
+    label = result.get("outside_certificate_label")
+    for c in result.get("outside_certificate", []):
+        print(f"auvsym: {label}: run {c['run_index']} at radius {c['radius']:.6g} (seed "
+              f"{c['seed']}, s = {c['s']:.6g}, eta(0) = {_vec(c['eta0'])}, nu(0) = "
+              f"{_vec(c['nu0'])}): {'; '.join(c['reasons'])}", file=sys.stderr)
     for f in result["failed_tasks"]:
         print(f"auvsym: task {f['task']} failed for good ({len(f['items'])} run(s) lost): "
               f"{f['error']}", file=sys.stderr)
@@ -172,6 +180,11 @@ def _run(args) -> int:
                                f"could not be checked there (see {out / 'roa.json'} "
                                f"`unresolved`; the loop may be too stiff for CVODES at "
                                f"these gains: try looser simulation.rtol / atol)")
+    if result.get("outside_certificate"):
+        n = len(result["outside_certificate"])
+        raise TrackingError(f"roa: {n} run(s) inside the certified radius did not converge, "
+                            f"{label}: no contradiction, the certificate is about the "
+                            f"continuous law (see {out / 'roa.json'} `outside_certificate`)")
     return 0
 
 
@@ -203,9 +216,10 @@ def print_table(result: dict, out: Path) -> None:
     print(f"  config's own s     {result['s_config']:.6g}; smallest reachable s "
           f"{result['s_floor']:.6g}")
     head = ("radius", "runs", "converged", "fraction", "lower95", "worst final |e1|",
-            "tracked", "note")
+            "tracked", "outside cert.", "note")
     rows = [(f"{r['radius']:.5g}", str(r["runs"]), str(r["converged"]), _g(r["fraction"]),
-             _g(r["lower95"]), _g(r["worst_final_e1"]), str(r["tracked"]), r["note"])
+             _g(r["lower95"]), _g(r["worst_final_e1"]), str(r["tracked"]),
+             str(r.get("outside_certificate", 0)), r["note"])
             for r in result["radii"]]
     w = [max(len(h), *(len(x[i]) for x in rows)) if rows else len(h)
          for i, h in enumerate(head)]
@@ -218,6 +232,16 @@ def print_table(result: dict, out: Path) -> None:
           f"theorem-checked runs {result['theorem_checked_runs']}, contradictions "
           f"{len(result['contradictions'])}, unresolved {len(result['unresolved'])}, failed "
           f"tasks {len(result['failed_tasks'])}")
+    if result.get("outside_certificate_label"):
+        sc = result.get("sampled_condition") or {}
+        print(f"  {result['outside_certificate_label']}: "
+              f"{len(result.get('outside_certificate', []))} run(s) inside the certified "
+              f"radius did not converge (not contradictions: the certificate is about the "
+              f"continuous law; the sampled loop's necessary condition "
+              f"{'holds' if sc.get('holds') else 'FAILS'}: fast mode {_g(sc.get('fast_mode'))} "
+              f"against {_g(sc.get('limit'))})")
+    else:
+        print(f"  {result['theorem_checks_note']}")
     print("  converged: finished, max ||z|| <= R_op and final max |e1_i| < e1_threshold; "
           "tracked: finished and final max |e1_i| < e1_threshold (region not required)")
     print(f"  outputs     {out}")

@@ -3,8 +3,11 @@
 Exit codes: 0 the run finished and every applicable prediction held, 2 configuration or usage
 error (``--out`` and ``--check-json`` are checked before any work, and a ``--check-json`` made
 for another config is refused), 3 the integrator failed (partial results are written first),
-4 the C compiler failed, 5 the run finished but a prediction of Theorem 2 failed. Progress of
-the long steps goes to stderr (``--quiet`` silences it).
+4 the C compiler failed, 5 the run finished but a prediction of a certificate that covers it
+failed (a contradiction), 6 the run did not track (diverged, left the region, final error above
+the threshold; in sampled mode a state that became non-finite) and no certificate covers it
+(docs/simulate.md, "Outcome"). Progress of the long steps goes to stderr (``--quiet`` silences
+it).
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ import warnings
 from pathlib import Path
 
 from auvsym.cli.common import Stages, add_config_command, fmt_value, positive_float
-from auvsym.errors import ConfigError, IntegrationError, PredictionError
+from auvsym.errors import ConfigError, IntegrationError, PredictionError, TrackingError
 
 __all__ = ["register", "read_check_json", "check_made_for"]
 
@@ -30,7 +33,9 @@ def register(subparsers) -> None:
         subparsers, "simulate", "simulate the closed loop; write time series, summary and figures",
         "Simulate the RISE + NN closed loop of a config on compiled C (CVODES/IDAS or sampled "
         "data), write timeseries.npz/.csv, summary.json and figures to --out, and check the "
-        "predictions of Theorem 2 along the run. Exit 3 if the integrator fails.",
+        "predictions of Theorem 2 along the run. Exit 3 if the integrator fails, 5 if a "
+        "prediction of a certificate that covers the run fails, 6 if the run does not track "
+        "and no certificate covers it.",
         out_help="output directory (created)")
     p.add_argument("--integrator", choices=("cvodes", "idas"), help="continuous mode solver")
     p.add_argument("--method", choices=("adams", "bdf"),
@@ -90,11 +95,15 @@ def _print_table(table: dict) -> None:
         mark = {True: "held", False: "FAILED", None: "n/a"}[r["holds"]]
         if r["holds"] is False and not r["predicted_by_theorem"]:
             mark = "no*"
+        if r.get("applies") is False:
+            mark = "n/a"
         print(f"  {r['check']:<{w}}  {mark:<6}  realized {_fmt(r['realized']):>10}  "
               f"predicted {_fmt(r['predicted']):>10}  {r['note']}")
-    if any(r["holds"] is False and not r["predicted_by_theorem"] for r in rows):
-        print("  no* = did not hold, but Theorem 2 predicts it only when (35) holds "
-              f"(check-gains verdict: {table.get('verdict')})")
+    if any(r["holds"] is False and not r["predicted_by_theorem"] and r.get("applies", True)
+           for r in rows):
+        print("  no* = did not hold, but no certificate predicts it for this run (Theorem 2 "
+              "predicts it only when (35) holds for certain, in continuous time; check-gains "
+              f"verdict: {table.get('verdict')})")
     secs = table.get("check_seconds")
     took = f" ({secs:.1f} s; pass --check-json FILE to reuse a saved result)" \
         if secs is not None and secs > 1 else ""
@@ -102,11 +111,29 @@ def _print_table(table: dict) -> None:
     na = table.get("not_applicable") or []
     if na:
         print(f"  not applicable (the run left the region the bounds hold on): {'; '.join(na)}")
-    print(f"  outcome: {table.get('outcome')}" + (f": {len(table['failures'])} failed "
-                                                  "prediction(s)" if table.get("failures")
-                                                  else " (every applicable check held)"))
+    outcome = table.get("outcome")
+    if table.get("failures"):
+        tail = f": {len(table['failures'])} failed prediction(s)"
+    elif table.get("not_tracking"):
+        tail = f": {'; '.join(table['not_tracking'])}"
+    else:
+        tail = " (every applicable check held)"
+    print(f"  outcome: {_outcome_label(table)}{tail}")
+    if outcome == "outside the certificate":
+        for why in table.get("outside_certificate") or []:
+            print(f"  outside the certificate: {why}")
     for line in table.get("warnings", []):
         print(f"  WARNING: {line}")
+
+
+def _outcome_label(table: dict) -> str:
+    """The outcome with the mode it is about, e.g. "outside the certificate (sampled at
+    500 Hz)"."""
+    outcome = str(table.get("outcome"))
+    sampled = table.get("sampled")
+    if outcome == "outside the certificate" and sampled:
+        return f"{outcome} (sampled at {sampled['rate']:g} Hz)"
+    return outcome
 
 
 def read_check_json(path: str) -> dict | None:
@@ -234,11 +261,22 @@ def _cmd_simulate(args) -> int:
         summary["theorem_checks"] = table
     # the run's outcome: the integrator's and the theorem table's (docs/simulate.md, "Outcome")
     outcome = "not checked" if table is None else table["outcome"]
-    if not result.success:
+    diverged = not result.success and result.mode == "sampled"
+    if diverged:
+        # the sampled loop is a fixed-step map: a non-finite state is the discrete loop
+        # diverging, not an integrator giving up; no certificate covers the sampled loop
+        outcome = _sampled_divergence(table)
+        if table is not None and outcome != "failed":
+            table["outcome"] = outcome
+            table.setdefault("not_tracking", []).insert(0, f"diverged: {result.message}")
+    elif not result.success:
         outcome = "integrator failed"
-    summary["success"] = bool(result.success and outcome != "failed")
+    summary["success"] = bool(result.success and outcome in ("held", "not checked"))
     summary["verdict"] = outcome
+    summary["verdict_detail"] = None if table is None else _outcome_label(table)
     summary["failures"] = [] if table is None else table["failures"]
+    summary["not_tracking"] = (([f"diverged: {result.message}"] if diverged else [])
+                               if table is None else table.get("not_tracking", []))
     with _stage(args, "writing outputs and figures"), staged_dir(out) as stage:
         outputs.write_outputs(stage, result, series, summary)
         if series["t"].size >= 2:
@@ -248,10 +286,28 @@ def _cmd_simulate(args) -> int:
         _print_table(table)
     if not result.success:
         print(f"partial results (t <= {series['t'][-1]:g} s) written to {out}", file=sys.stderr)
-        raise IntegrationError(result.message)
+        if not diverged:
+            raise IntegrationError(result.message)
     if outcome == "failed":
         fails = summary["failures"]
         raise PredictionError(f"simulate: {len(fails)} prediction(s) failed: {fails[0]}"
                               + (f" (and {len(fails) - 1} more, see {out / 'summary.json'})"
                                  if len(fails) > 1 else ""))
+    if outcome in ("did not track", "outside the certificate"):
+        why = summary["not_tracking"]
+        label = ("no certificate covers this run" if outcome == "did not track"
+                 else summary["verdict_detail"] or outcome)
+        raise TrackingError(f"simulate: did not track, {label}: {why[0]}"
+                            + (f" (and {len(why) - 1} more, see {out / 'summary.json'})"
+                               if len(why) > 1 else ""))
     return 0
+
+
+def _sampled_divergence(table: dict | None) -> str:
+    """The outcome of a sampled run whose state became non-finite: "outside the certificate"
+    when check-gains certifies the continuous loop, else "did not track"."""
+    if table is None:
+        return "did not track"
+    if table["outcome"] == "failed":  # a certified figure exceeded before: a contradiction
+        return "failed"
+    return "outside the certificate" if table.get("outside_certificate") else "did not track"
