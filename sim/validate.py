@@ -124,9 +124,14 @@ def _norms(a: np.ndarray) -> np.ndarray:
 
 
 def _hook_row(key: str, fig: dict, bounds: dict, series: dict, warnings: list[str],
-              region_ok: bool = True) -> dict:
+              inside: np.ndarray | None = None) -> dict:
     """The row of one figure from its validation hook (``auvsym.verify.registry.Validation``
-    as data: signal, statistic, label, params)."""
+    as data: signal, statistic, label, params).
+
+    ``inside``: per output sample, whether the run was in the operating region there (None:
+    everywhere). A figure bounds its function over the region, so the samples inside are
+    compared with it; when only samples outside the region exceed it, the row is not
+    applicable (never a violated bound)."""
     hook = fig["validation"]
     label, signal = hook.get("label") or key, hook.get("signal")
     statistic, params = hook.get("statistic"), hook.get("params") or {}
@@ -135,25 +140,36 @@ def _hook_row(key: str, fig: dict, bounds: dict, series: dict, warnings: list[st
     if missing:
         return _row(label, None, None, None, f"n/a: the run has no signal {', '.join(missing)}")
     if statistic == "sup_norm":
-        return _against(label, _norms(series[signal]).max(), fig, key, warnings, region_ok)
-    if statistic == "sup_norm_minus":
+        values, against = _norms(series[signal]), fig
+    elif statistic == "sup_norm_minus":
         other = (bounds.get(params.get("figure")) or {}).get("value")
         if other is None:
             return _row(label, _norms(series[signal]).max(), None, None,
                         f"n/a: no {params.get('figure')} (realized: sup ||{signal}||)")
-        realized = (_norms(series[signal]) - other * _norms(series[params["signal"]])).max()
-        return _against(label, realized, fig, key, warnings, region_ok)
-    if statistic == "sup_ratio_to_curve":
+        values = _norms(series[signal]) - other * _norms(series[params["signal"]])
+        against = fig
+    elif statistic == "sup_ratio_to_curve":
         if not fig.get("s"):
             return _row(label, None, None, None, f"n/a: no {key} table")
         a = _norms(series[params["argument"]])
         mask = a > 0
-        ratio = np.zeros_like(a)
-        ratio[mask] = _norms(series[signal])[mask] / (_rho_at(fig, a[mask]) * a[mask])
-        return _against(label, ratio.max(), {"value": 1.0,
-                                             "method": fig.get("method", "estimate")},
-                        key, warnings, region_ok)
-    return _row(label, None, None, None, f"n/a: unknown statistic {statistic!r}")
+        values = np.zeros_like(a)
+        values[mask] = _norms(series[signal])[mask] / (_rho_at(fig, a[mask]) * a[mask])
+        against = {"value": 1.0, "method": fig.get("method", "estimate")}
+    else:
+        return _row(label, None, None, None, f"n/a: unknown statistic {statistic!r}")
+    realized = float(values.max())
+    if inside is None or inside.all():
+        return _against(label, realized, against, key, warnings)
+    value = against.get("value")
+    if value is None or realized <= value or not inside.any():
+        return _against(label, realized, against, key, warnings, region_ok=bool(inside.all()))
+    realized_in = float(values[inside].max())
+    if realized_in > value:  # above the figure while still inside the region
+        row = _against(label, realized_in, against, key, warnings)
+        row["note"] += " (at samples inside the region; the run left it later)"
+        return row
+    return _against(label, realized, against, key, warnings, region_ok=False)
 
 
 def validate(result, series: dict, check: dict | None, *, check_source: str = "",
@@ -226,12 +242,17 @@ def validate(result, series: dict, check: dict | None, *, check_source: str = ""
         region.append(_row(f"max ||{name}||_F^2 <= {name[0]}_B", m2, ball,
                            bool(m2 <= ball * (1 + 1e-9)), "projection ball (Property 3)"))
     region_ok = all(r["holds"] is not False for r in region)
+    # per sample: inside the region the figures are computed on
+    inside = (zn <= reg.R_op) & (nrm(series["r_dot"]) <= reg.r_dot_max) & \
+        (np.abs(np.cos(series["eta"][:, 4])) >= reg.cos_min) & \
+        (series["W_norm"] ** 2 <= c.W_B * (1 + 1e-9)) & \
+        (series["V_norm"] ** 2 <= c.V_B * (1 + 1e-9))
 
     # every check-gains figure that carries a validation hook, in the result's order
     hooked = [(k, f) for k, f in bounds.items() if isinstance(f, dict) and f.get("validation")]
     for key, fig in hooked:
-        rows.append({**_hook_row(key, fig, bounds, series, warnings, region_ok),
-                     "kind": "bound"})
+        rows.append({**_hook_row(key, fig, bounds, series, warnings,
+                                 None if region_ok else inside), "kind": "bound"})
     if check is None or not hooked:
         why = (f"no check-gains results ({check_source or 'none'})" if check is None else
                "the check-gains results carry no validation hooks (bounds.<figure>.validation; "
@@ -364,10 +385,11 @@ def judge(rows: list[dict], theorem_applies: bool) -> tuple[str, list[str], list
       no thruster saturated). Otherwise such a run *did not track* (:func:`not_tracking`),
       which is no contradiction;
     * ``bound``: a realized value exceeded a *certified* figure (method ``bound`` or
-      ``exact``) while the run stayed inside the region: a contradiction between the bounds and
-      the run, whatever the verdict and the mode (a figure bounds a function over the region).
-      Above an *estimate* it is only a warning (an estimate is a lower bound of the sup).
-      Outside the region the figures do not apply and the row is listed as not applicable;
+      ``exact``) at samples inside the region: a contradiction between the bounds and the run,
+      whatever the verdict and the mode (a figure bounds a function over the region). Above an
+      *estimate* it is only a warning (an estimate is a lower bound of the sup). Exceeded only
+      outside the region, the row does not apply (``applies`` False) and is listed as not
+      applicable;
     * ``lyapunov``: P(t) < 0 or V(t) rising, when a certificate covers the run; otherwise
       Theorem 2 predicts neither.
     """

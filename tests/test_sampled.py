@@ -217,6 +217,39 @@ def _assert_did_not_track(proc, out: Path) -> dict:
     return s
 
 
+def test_a_bound_exceeded_inside_the_region_is_still_violated(certified_check):
+    """A run that is outside the region for part of the time: the samples inside it are still
+    held to the figures. Above the figure there: BOUND VIOLATED, a failure; above it only
+    outside: not applicable."""
+    from auvsym.sim import outputs, validate
+
+    data = yaml.safe_load(CERTIFIED.read_text())
+    data["vehicle"] = str(TOY)
+    pb = auvsym.build_problem(cfgmod.from_dict(data, base_dir=CERTIFIED.parent))
+    res = simulate(pb, horizon=2.0, compile=False)
+    series = outputs.time_series(res)
+    zn, nd = series["z_norm"], np.linalg.norm(series["N_d"], axis=1)
+    data["region"]["R_op"] = float(0.9 * zn[0])  # the first samples are outside, then inside
+    pb = auvsym.build_problem(cfgmod.from_dict(data, base_dir=CERTIFIED.parent))
+    res = simulate(pb, horizon=2.0, compile=False)
+    series = outputs.time_series(res)
+    inside = series["z_norm"] <= pb.region.R_op
+    assert 0 < inside.sum() < inside.size
+    d = json.loads(certified_check.read_text())
+    d["verdict"] = "fails"  # no certificate: leaving the region alone is no failure
+    for value, violated in ((0.5 * nd[inside].max(), True),
+                            (0.5 * (nd[inside].max() + nd.max()), False)):
+        if not nd[inside].max() < value < nd.max() and not violated:
+            continue  # N_d peaks inside the region: no value separates the two cases
+        d["bounds"]["zeta1"]["value"] = float(value)
+        table = validate.validate(res, series, d, check_source="test")
+        row = next(r for r in table["rows"] if "zeta1" in r["check"])
+        assert row["holds"] is False
+        assert ("BOUND VIOLATED" in row["note"]) is violated
+        assert any("zeta1" in f for f in table["failures"]) is violated
+        assert (row.get("applies") is False) is (not violated)
+
+
 def test_a_diverged_run_without_check_gains_results_exits_6(run_cli, tmp_path):
     """Absurd gains sampled far below the fast mode's rate, with no check-gains results (JSON
     null): the run diverges, nothing predicted otherwise: exit 6, "did not track"."""
