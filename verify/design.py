@@ -45,14 +45,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from auvsym.verify.bounds import (
-    BoundSettings,
-    update_law_coefficient,
-    update_law_constant,
-    zeta5_terms,
-)
+from auvsym.verify.bounds import BoundSettings, zeta5_terms
 from auvsym.verify.conditions import initial_y
 from auvsym.verify.registry import estimate_bounds
+from auvsym.verify.rho import update_law_coefficient, update_law_constant
 
 from auvsym.model import kinematics as kin
 
@@ -260,7 +256,7 @@ def _evaluate(problem, bounds, *, k1: float, lam: float, R: float, factor: float
 
 
 def update_law_constant_scalar(problem, cf: dict, g1: float, g2: float) -> float:
-    """c_u (:func:`~auvsym.verify.bounds.update_law_coefficient`) for Gamma_i = gamma_i I."""
+    """c_u (:func:`~auvsym.verify.rho.update_law_coefficient`) for Gamma_i = gamma_i I."""
     return update_law_coefficient(g1, g2, cf["W_B"], cf["V_B"],
                                   problem.controller.W_shape[0] - 1, cf["g1"],
                                   cf["g0"] * cf["g1"])

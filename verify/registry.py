@@ -35,6 +35,7 @@ from functools import partial
 from typing import Any
 
 from auvsym.verify import bounds as bd
+from auvsym.verify import rho as rh
 from auvsym.verify.bounds import BoundContext, BoundSettings
 from auvsym.verify.figures import Bounds, Curve, Figure
 from auvsym.verify.sampling import Evaluator
@@ -273,7 +274,7 @@ DEFAULT_REGISTRY = Registry(
         Stage(bd.JACOBIAN_STAGE, shared=bd.jacobian_sups, report=bd.report_pitch),
         Stage("zeta1, zeta3"),
         Stage("zeta2, zeta4, zeta5", shared=bd.n_b_closed_forms, report=bd.report_closed_forms),
-        Stage("rho", report=bd.report_rho),
+        Stage("rho", report=rh.report_rho),
     ),
     specs=(
         _n_d("zeta1", 0, 21, "sup ||N_d|| (f_d_dot + tau_d_dot)", f"{_TPZ}; r_dot = 0"),
@@ -298,11 +299,11 @@ DEFAULT_REGISTRY = Registry(
         BoundSpec("rho", "sup ||N_tilde|| / ||z|| over ||z|| <= s, nondecreasing in s",
                   "s on a grid in (0, R_op]; t, the trajectory parameters; ||z|| <= s; the "
                   "weight balls",
-                  estimator=bd.estimate_rho, certifier=bd.rho_curve,
+                  estimator=rh.estimate_rho, certifier=rh.rho_curve,
                   validation=Validation("N_tilde", "sup_ratio_to_curve",
                                         "||N_tilde|| / (rho(||z||) ||z||) <= 1",
                                         (("argument", "z_norm"),)),
-                  stage="rho", depends_on_gains=bd.through_s_dot, kind="curve"),
+                  stage="rho", depends_on_gains=rh.through_s_dot, kind="curve"),
     ),
 )
 
