@@ -144,6 +144,9 @@ class Curve:
             "s": self.s.tolist(), "value": [json_number(v) for v in self.value],
             "method": self.method, "estimate": [json_number(v) for v in self.estimate],
             "bound": None if self.bound is None else [json_number(v) for v in self.bound],
+            "ratio": None if self.bound is None else [
+                json_number(b / e) if e > 0 else None
+                for b, e in zip(self.bound, self.estimate, strict=True)],
             "note": self.note, "dominant": self.dominant,
         }
 

@@ -137,9 +137,10 @@ def _rho_dominant(problem, traj, gains, arg, cand: float) -> str:
 
 
 class RhoBoundParts(NamedTuple):
-    """One trajectory's certified pieces of rho(s): the Lipschitz constants of the weight-free
-    part h(z) = S_dot + e2 on the grid (None where interval arithmetic gave none) and the
-    constant of the update-law terms (None when the sups it needs are not certified)."""
+    """One trajectory's certified pieces of rho(s): the bounds L(s) of ||h(z)|| / ||z|| for the
+    weight-free part h(z) = S_dot + e2 on the grid (None where interval arithmetic gave none)
+    and the constant of the update-law terms (None when the sups it needs are not
+    certified)."""
 
     trajectory: str
     lipschitz: list[float | None]
@@ -174,9 +175,9 @@ def update_law_coefficient(kl1: float, kl2: float, W_B: float, V_B: float, n2: i
 
 
 def _rho_parts(ctx: BoundContext, traj, s_grid) -> RhoBoundParts:
-    """Certified pieces of rho on one trajectory: interval enclosures of dh/dz over the box
-    [-s, s]^18 (which holds the ball ||z|| <= s), branch and bound over t and p; the sups of
-    ||gamma_d_dot|| and ||gamma_d|| ||gamma_d_dot|| by interval arithmetic too."""
+    """Certified pieces of rho on one trajectory: L(s) >= sup ||h(z)|| / ||z|| over the ball
+    by :func:`_h_ratio_bounds`, and the update-law constant c_u, whose sups of
+    ||gamma_d_dot|| and ||gamma_d|| ||gamma_d_dot|| come from interval arithmetic too."""
     problem, settings = ctx.problem, ctx.settings
     es = problem.error_system
     g = ca.DM(gain_vector(ctx.gains))
@@ -184,43 +185,229 @@ def _rho_parts(ctx: BoundContext, traj, s_grid) -> RhoBoundParts:
     z = _z_syms()
     S_dot = es.S_function(z[0:6], z[6:12], z[12:18], b.jet, g)[1]
     h = S_dot + z[6:12]
-    Jh = ca.jacobian(h, z)
-    G = b.fn("dh_dz", [z], ca.vec(Jh))
-    balls = [[*b.time_blocks(), Block.ball("z", 18, float(s))] for s in s_grid]
-    lips = _certified_matrix_norms(G, balls, (6, 18))
-    lips = _centered_lipschitz(b, z, Jh, G, balls, s_grid, lips)
+    lips, how_h = _h_ratio_bounds(b, z, h, s_grid)
     gd, gdd = nn.gamma_d(b.jet), nn.gamma_d_dot(b.jet)
     tb = b.time_blocks()
     g1 = _certify(b.fn("gamma_d_dot", [], gdd), tb, settings, components=False).upper
     g01 = _certify(b.fn("g0g1", [], ca.norm_2(gd) * ca.norm_2(gdd)), tb, settings,
                    components=False).upper
     cu = None if g1 is None or g01 is None else update_law_constant(problem, g1, g01)
-    how = ("||h(z)|| <= sup ||dh/dz||_2 ||z|| (mean value; h = S_dot + e2, h(0) = 0; "
-           "interval enclosure of dh/dz over [-s, s]^18 and 64 pieces of [0, T], the "
-           "parameter box whole; ||A||_2 <= ||M||_2 for |A| <= M) plus the update-law terms "
-           "<= c_u ||e2|| (closed form through kappa, lambda_max(Gamma), the radii and the "
-           "certified sups of ||gamma_d_dot|| and ||gamma_d|| ||gamma_d_dot||)")
+    how = (f"{how_h}; plus the update-law terms <= c_u ||e2|| (closed form through kappa, "
+           "lambda_max(Gamma), the radii and the certified sups of ||gamma_d_dot|| and "
+           "||gamma_d|| ||gamma_d_dot||)")
     return RhoBoundParts(traj.name, lips, cu, how)
 
 
-def _certified_matrix_norms(F, block_sets, shape, pieces: int = 64,
-                            stack: tuple[int, int] | None = None) -> list[float | None]:
-    """Certified sups of ||A||_2, A = reshape(F(blocks), shape), over each set of blocks in
-    ``block_sets`` (the same structure, other boxes), in one vectorised interval evaluation.
+#: Pieces of the first coordinate of the time block (t today) every enclosure is cut into.
+TIME_PIECES = 64
 
-    Each box is cut into ``pieces`` sub-boxes that split the first block (time) evenly and
-    cover it; on each, the entry magnitudes are bounded by M (|A| <= M entrywise), so
-    ||A||_2 <= || |A| ||_2 <= ||M||_2 (the spectral norm is monotone on nonnegative matrices).
-    ||M||_2 is computed by numpy's SVD, backward stable with a relative error of a few n eps,
-    and rounded up by a relative 1e-10 to cover it. None for a set whose enclosure is not
-    finite; all None when interval arithmetic does not support the function.
+#: The blocks of z = [e1; e2; r] (the second-order form bounds its terms block by block).
+_Z_BLOCKS = (slice(0, 6), slice(6, 12), slice(12, 18))
 
-    ``stack = (m, n)``: A is a stack of ``shape[1]`` matrices H_k of shape (m, n) (column k of
-    A is vec(H_k)) and the figure is sqrt(sum_k ||H_k||_2^2) instead of ||A||_2.
+#: SX operations of which every composition is C-infinity wherever its interval enclosure is
+#: finite (a pole, the edge of a domain, gives an infinite enclosure of some derivative).
+#: A graph with any other operation (fabs, sign, fmin, if_else, comparisons, ...) may have
+#: a derivative that jumps, which AD differentiates as if it did not: the second-order form
+#: is not used on it.
+_SMOOTH_OPS = frozenset(
+    getattr(ca, f"OP_{n}") for n in (
+        "CONST", "INPUT", "OUTPUT", "PARAMETER", "ADD", "SUB", "MUL", "DIV", "NEG", "SQ",
+        "TWICE", "INV", "SIN", "COS", "TAN", "EXP", "LOG", "SQRT", "POW", "CONSTPOW", "TANH",
+        "SINH", "COSH", "ATAN", "ASIN", "ACOS", "ERF", "ATAN2", "EXPM1", "LOG1P", "ASINH",
+        "ACOSH", "ATANH")
+    if hasattr(ca, f"OP_{n}"))
+
+
+def is_smooth(F: ca.Function) -> bool:
+    """True when the SX Function uses only the operations of :data:`_SMOOTH_OPS`."""
+    return all(F.instruction_id(k) in _SMOOTH_OPS for k in range(F.n_instructions()))
+
+
+#: Radii of the balls the enclosures are taken over: the grid's and this many equal steps up
+#: to its largest radius (the radial integrals of :func:`_h_ratio_bounds` sum over them).
+RADIAL_STEPS = 48
+#: The same for the second derivative (a larger graph, so fewer radii).
+RADIAL_STEPS_SECOND = 12
+
+
+def _radial_weights(radii: np.ndarray, s: float) -> tuple[np.ndarray, np.ndarray, int]:
+    """The partition tau_j = radii_j / s of [0, 1] (radii_j <= s, the last one s) and its
+    weights: int dtau and int (1 - tau) dtau over [tau_(j-1), tau_j]. Returns them and how
+    many radii they use (the first ones)."""
+    n = int(np.searchsorted(radii, s * (1 + 1e-12), side="right"))
+    if n == 0 or radii[n - 1] < s:
+        raise ValueError(f"rho: the radius {s} is not among the radii of the enclosures")
+    tau = radii[:n] / s
+    tau[-1] = 1.0
+    prev = np.concatenate([[0.0], tau[:-1]])
+    w1 = tau - prev
+    w2 = w1 - 0.5 * (tau**2 - prev**2)
+    return w1, w2, n
+
+
+def _h_ratio_bounds(b, z, h, s_grid) -> tuple[list[float | None], str]:
+    """Certified L(s) >= sup ||h(z)|| / ||z|| over ||z|| <= s, t and p, for each s of the grid,
+    with h(0) = 0 (h = S_dot + e2). Both forms below are evaluated on each of
+    :data:`TIME_PIECES` pieces of the time block (t is the same along a segment from 0 to z),
+    the parameter box whole, and the smaller is kept per piece; L(s) is the largest over the
+    pieces. With 0 = tau_0 < tau_1 < ... < tau_n = 1 and r_j >= tau_j s the radii of
+    balls over which the derivatives are enclosed (the box [-r_j, r_j]^18 holds the ball):
+
+    - Mean value along the segment: h(z) = int_0^1 dh/dz(tau z) z dtau, and tau z lies in the
+      ball of radius tau_j s for tau <= tau_j, so ||h(z)|| / ||z|| <= sum_j (tau_j -
+      tau_(j-1)) L1(r_j) with L1(r) >= sup ||dh/dz||_2 over the ball of radius r.
+    - Second order (only when h is smooth, :func:`is_smooth`, linear in r, and the graph is
+      small, :data:`CENTRED_MAX_INSTRUCTIONS`): h(z) = A0 z + int_0^1 (1 - tau) d2h(tau z)[z,
+      z] dtau with A0 = dh/dz(0), so ||h(z)|| / ||z|| <= ||A0||_2 + s sum_j int_(tau_(j-1))^
+      (tau_j) (1 - tau) dtau lambda(r_j), where ||d2h(xi)[z, z]|| <= lambda(r) ||z||^2 on the
+      ball of radius r: the smaller of two bounds, block by block (e1, e2, r: ||d2h_ab[x,
+      y]|| <= c_ab ||x|| ||y|| with c_ab >= ||mat(d2h_ab)||_2, mat: 6 x (n_a n_b), since
+      ||x (x) y|| = ||x|| ||y||; d2h_rr = 0; then lambda_max of the symmetric 3 x 3 matrix
+      of the c_ab), and row by row (|z^T H_i z| <= ||H_i||_2 ||z||^2 for the Hessian H_i of
+      h_i, so sqrt(sum_i ||H_i||_2^2)). A0 is enclosed over time only.
+
+    Every matrix norm is bounded by :func:`_interval_matrix_norm` of an interval enclosure.
+    """
+    s_grid = np.asarray(s_grid, float)
+    smax = float(np.max(s_grid))
+    radii = np.unique(np.concatenate([s_grid, smax * np.arange(1, RADIAL_STEPS + 1)
+                                      / RADIAL_STEPS]))
+    # boxes a little wider than the radii: tau z stays inside whatever the rounding of tau_j
+    balls = [[*b.time_blocks(), Block.ball("z", 18, float(r) * (1 + 1e-12))] for r in radii]
+    Jh = ca.jacobian(h, z)
+    G = b.fn("dh_dz", [z], ca.vec(Jh))
+    enc = _piecewise_matrix_norms(G, balls, [(6, 18, None)])
+    L1 = [None if e is None else e[0] for e in enc]
+    second = None
+    if is_smooth(G):
+        radii2 = np.unique(np.concatenate([s_grid, smax * np.arange(
+            1, RADIAL_STEPS_SECOND + 1) / RADIAL_STEPS_SECOND]))
+        second = _second_order(b, z, Jh, radii2)
+    out: list[float | None] = []
+    for s in s_grid:
+        w1, _, n = _radial_weights(radii, float(s))
+        if any(v is None for v in L1[:n]):
+            first = None
+        else:
+            first = _up(np.einsum("j,jp->p", w1, np.array(L1[:n])))
+        best = first
+        if second is not None:
+            a0, lam2 = second
+            _, w2, n2 = _radial_weights(radii2, float(s))
+            if all(v is not None for v in lam2[:n2]):
+                so = _up(a0 + _up(float(s) * np.einsum("j,jp->p", w2, np.array(lam2[:n2]))))
+                best = so if best is None else np.minimum(best, so)
+        out.append(None if best is None or not np.all(np.isfinite(best))
+                   else float(np.max(best)) * (1 + 1e-10))
+    how = ("||h(z)|| / ||z|| (h = S_dot + e2, h(0) = 0) by the mean value theorem along the "
+           "segment from 0 to z, sum_j (tau_j - tau_(j-1)) sup ||dh/dz||_2 over the balls of "
+           f"radius tau_j s ({RADIAL_STEPS} radial steps up to R_op), dh/dz enclosed over "
+           f"[-r, r]^18 and {TIME_PIECES} pieces of the time block, the parameter box whole; "
+           "||A||_2 <= min(||M||_2, ||A_mid||_2 + ||A_rad||_2) for |A| <= M, |A - A_mid| <= "
+           "A_rad")
+    if second is not None:
+        how += ("; per piece the smaller of that and the second-order form ||dh/dz(0)||_2 + "
+                "s sum_j int (1 - tau) dtau lambda(tau_j s), lambda bounding the second "
+                "derivative of h block by block (e1, e2, r; h is linear in r) and row by row")
+    return out, how
+
+
+def _second_order(b, z, Jh, radii) -> tuple[np.ndarray, list[np.ndarray | None]] | None:
+    """Per time piece, sup ||dh/dz(0)||_2 and, per radius, lambda(r) (see
+    :func:`_h_ratio_bounds`); None when h is not linear in r or the second derivative's graph
+    is over :data:`CENTRED_MAX_INSTRUCTIONS`."""
+    w = z[0:12]
+    if ca.depends_on(ca.vec(ca.jacobian(ca.vec(Jh), z[12:18])), z[12:18]):
+        return None  # h not linear in r: the blocks below would miss d2h/dr dr
+    # d2h/dz_k dw_l for every column k of dh/dz: row i + 6 k, column l (h is linear in r,
+    # so d2h/dr dr = 0 and the derivatives along w hold every second derivative)
+    GH = b.fn("d2h_dz_dw", [z], ca.vec(ca.jacobian(ca.vec(Jh), w)))
+    if GH.n_instructions() > CENTRED_MAX_INSTRUCTIONS:
+        return None
+    G = b.fn("dh_dz", [z], ca.vec(Jh))
+    sub = 4  # A0 is cheap: enclosed over 4 sub-pieces of each piece
+    zero = [[*b.time_blocks(), Block.fixed("z", np.zeros(18))]]
+    a0 = _piecewise_matrix_norms(G, zero, [(6, 18, None)], pieces=TIME_PIECES * sub)[0]
+    if a0 is None:
+        return None
+    a0_piece = a0[0].reshape(TIME_PIECES, sub).max(axis=1)
+    # (1) block by block: (a, b) with a the block of the column k of dh/dz and b the block
+    # of w_l; (r, e1), (r, e2) stand for both orders (d2h is symmetric)
+    pairs = [(0, 0), (0, 1), (1, 0), (1, 1), (2, 0), (2, 1)]
+    specs = []
+    for a, bb in pairs:
+        rows = [i + 6 * k + 108 * l for l in range(*_Z_BLOCKS[bb].indices(18))
+                for k in range(*_Z_BLOCKS[a].indices(18)) for i in range(6)]
+        specs.append((6, 36, np.asarray(rows)))
+    # (2) row by row: the Hessian of h_i (18 x 18, d2h/dr dr = 0)
+    for i in range(6):
+        rows = [i + 6 * k + 108 * l if l < 12 else
+                (i + 6 * l + 108 * k if k < 12 else -1)
+                for l in range(18) for k in range(18)]
+        specs.append((18, 18, np.asarray(rows)))
+    balls = [[*b.time_blocks(), Block.ball("z", 18, float(r) * (1 + 1e-12))] for r in radii]
+    blocks = _piecewise_matrix_norms(GH, balls, specs)
+    lams: list[np.ndarray | None] = []
+    for cb in blocks:
+        if cb is None:
+            lams.append(None)
+            continue
+        lam = np.empty(TIME_PIECES)
+        for i in range(TIME_PIECES):
+            c = {p: cb[j][i] for j, p in enumerate(pairs)}
+            off = float(_up(0.5 * (c[0, 1] + c[1, 0])))
+            C = np.array([[c[0, 0], off, c[2, 0]],
+                          [off, c[1, 1], c[2, 1]],
+                          [c[2, 0], c[2, 1], 0.0]])
+            # a nonnegative symmetric matrix: lambda_max = ||C||_2 (rounded up)
+            rowwise = float(_up(math.sqrt(float(_up(sum(
+                float(_up(cb[j][i] ** 2)) for j in range(len(pairs), len(specs))))))))
+            lam[i] = min(_norm_up(C), rowwise)
+        lams.append(lam)
+    return a0_piece, lams
+
+
+def _up(x):
+    """x rounded up after one floating-point operation (a relative 4 eps suffices)."""
+    return np.asarray(x) * (1 + 4 * np.finfo(float).eps)
+
+
+def _norm_up(A: np.ndarray) -> float:
+    """||A||_2 of a float matrix, rounded up: numpy's SVD is backward stable with a relative
+    error of a few n eps; a relative 1e-10 covers it."""
+    return float(np.linalg.norm(A, 2)) * (1 + 1e-10) + 1e-300
+
+
+def _interval_matrix_norm(lo: np.ndarray, hi: np.ndarray) -> float:
+    """A certified upper bound of sup ||A||_2 over lo <= A <= hi (entrywise, finite ends):
+    the smaller of ||M||_2 with M = max(|lo|, |hi|) (|A| <= M, and the spectral norm is
+    monotone on nonnegative matrices) and ||A_mid||_2 + ||A_rad||_2 with A_mid any float
+    matrix and A_rad >= |A - A_mid| entrywise (rounded up)."""
+    mag = np.maximum(np.abs(lo), np.abs(hi))
+    best = _norm_up(mag)
+    mid = 0.5 * lo + 0.5 * hi
+    if np.all(np.isfinite(mid)):
+        rad = np.nextafter(np.maximum(hi - mid, mid - lo), np.inf)
+        best = min(best, float(_up(_norm_up(mid) + _norm_up(rad))))
+    return best
+
+
+def _piecewise_matrix_norms(F, block_sets, specs, pieces: int = TIME_PIECES
+                            ) -> list[list[np.ndarray] | None]:
+    """Certified sups of ||A||_2 per piece, for each set of blocks in ``block_sets`` (the
+    same structure, other boxes) and each matrix of ``specs``, in one vectorised interval
+    evaluation of F.
+
+    Each set's box is cut into ``pieces`` sub-boxes that split the first coordinate of the
+    first block (time) evenly and cover it. A spec ``(m, n, rows)`` is the m x n matrix
+    whose column-major entries are the entries ``rows`` of F's dense output (all of them
+    when None; -1 for an entry that is zero); its norm on a piece is bounded by
+    :func:`_interval_matrix_norm`. Returns, per set, one array of ``pieces`` bounds per
+    spec, or None for a set whose enclosure is not finite; all None when interval
+    arithmetic does not support the function.
     """
     from auvsym.verify.interval import IntervalFunction
 
-    blocks0 = block_sets[0]
     Ls, Hs = [], []
     for blocks in block_sets:
         boxes = [bl.box() for bl in blocks]
@@ -229,13 +416,13 @@ def _certified_matrix_norms(F, block_sets, shape, pieces: int = 64,
         L = np.repeat(lo[:, None], pieces, axis=1)
         H = np.repeat(hi[:, None], pieces, axis=1)
         edges = np.linspace(lo[0], hi[0], pieces + 1)
-        edges[-1] = hi[0]
+        edges[0], edges[-1] = lo[0], hi[0]
         L[0], H[0] = edges[:-1], edges[1:]
         Ls.append(L)
         Hs.append(H)
     x = ca.SX.sym("x", Ls[0].shape[0])
     args, j = [], 0
-    for bl in blocks0:
+    for bl in block_sets[0]:
         args.append(x[j : j + bl.size])
         j += bl.size
     G = ca.Function("G", [x], [F(*args)])
@@ -243,74 +430,35 @@ def _certified_matrix_norms(F, block_sets, shape, pieces: int = 64,
         olo, ohi = IntervalFunction(G).evaluate([np.hstack(Ls)], [np.hstack(Hs)])
     except (NotImplementedError, ValueError):
         return [None] * len(block_sets)
-    mag = np.maximum(np.abs(olo[0]), np.abs(ohi[0]))  # (nnz, pieces * sets)
-    rows = np.asarray(G.sparsity_out(0).row())  # structural nonzeros of vec(A), column-major
-    out: list[float | None] = []
+    nz = np.asarray(G.sparsity_out(0).row())  # structural nonzeros of the output
+    size = G.size1_out(0) * G.size2_out(0)
+    out: list[list[np.ndarray] | None] = []
     for k in range(len(block_sets)):
-        part = mag[:, k * pieces:(k + 1) * pieces]
-        if not np.all(np.isfinite(part)):
+        plo = olo[0][:, k * pieces:(k + 1) * pieces]
+        phi = ohi[0][:, k * pieces:(k + 1) * pieces]
+        if not (np.all(np.isfinite(plo)) and np.all(np.isfinite(phi))):
             out.append(None)
             continue
-        full = np.zeros((shape[0] * shape[1], pieces))
-        full[rows] = part
-        worst = 0.0
-        for i in range(pieces):
-            A = full[:, i].reshape(shape, order="F")
-            if stack is None:
-                worst = max(worst, float(np.linalg.norm(A, 2)))
-            else:
-                worst = max(worst, math.sqrt(sum(
-                    float(np.linalg.norm(A[:, k].reshape(stack, order="F"), 2)) ** 2
-                    for k in range(shape[1]))))
-        out.append(worst * (1 + 1e-10) + 1e-300)
+        flo, fhi = np.zeros((size, pieces)), np.zeros((size, pieces))
+        flo[nz], fhi[nz] = plo, phi
+        per_spec = []
+        for m, n, rows in specs:
+            if rows is None:
+                slo, shi = flo, fhi
+            else:  # a row -1 is a structural zero
+                slo = np.where((rows >= 0)[:, None], flo[np.maximum(rows, 0)], 0.0)
+                shi = np.where((rows >= 0)[:, None], fhi[np.maximum(rows, 0)], 0.0)
+            per_spec.append(np.array([
+                _interval_matrix_norm(slo[:, i].reshape((m, n), order="F"),
+                                      shi[:, i].reshape((m, n), order="F"))
+                for i in range(pieces)]))
+        out.append(per_spec)
     return out
 
 
-#: Above this size of the second derivative's SX graph the centred form of rho is not tried.
+#: Above this size of the second derivative's SX graph the second-order form of rho is not
+#: tried.
 CENTRED_MAX_INSTRUCTIONS = 120_000
-
-
-def _centered_lipschitz(b, z, Jh, G, balls, s_grid, direct: list[float | None]
-                        ) -> list[float | None]:
-    """The smaller of the direct enclosure of sup ||dh/dz|| over the ball and a centred form.
-
-    Centred form (the mean value theorem applied to dh/dz along the segment from 0):
-    dh/dz(z) = dh/dz(0) + sum_k H_k(xi) z_k with H_k = d(dh/dz)/dz_k, and by Cauchy-Schwarz
-    ||sum_k H_k z_k||_2 <= sqrt(sum_k ||H_k||_2^2) ||z||, so on ||z|| <= s
-
-        sup ||dh/dz|| <= sup_t ||dh/dz(0)||_2 + s sup_box sqrt(sum_k ||H_k||_2^2).
-
-    Both are certified; the centred one is tight at small s (its first term is the exact
-    linearisation, enclosed over t only). It is tried at the smallest radius first and kept
-    for the whole grid only where it is the smaller; it is skipped when the second derivative
-    has more than :data:`CENTRED_MAX_INSTRUCTIONS` SX instructions (the paper's vehicle: about
-    1.9e5, and its 11-station cross-flow makes the centred form no tighter there).
-    """
-    GH = b.fn("d2h_dz2", [z], ca.vec(ca.jacobian(ca.vec(Jh), z)))
-    if GH.n_instructions() > CENTRED_MAX_INSTRUCTIONS:
-        return direct
-    zero = [[*b.time_blocks(), Block.fixed("z", np.zeros(18))]]
-    d0 = _certified_matrix_norms(G, zero, (6, 18), pieces=256)[0]
-    if d0 is None:
-        return direct
-
-    def centred(k_sets):
-        hs = _certified_matrix_norms(GH, [balls[k] for k in k_sets], (108, 18),
-                                     pieces=16, stack=(6, 18))
-        return [None if hv is None else _up_sum(d0, float(s_grid[k]) * hv)
-                for k, hv in zip(k_sets, hs, strict=True)]
-
-    first = centred([0])[0]
-    if first is None or (direct[0] is not None and first >= direct[0]):
-        return direct
-    cen = [first, *centred(list(range(1, len(s_grid))))]
-    return [c if d is None else d if c is None else min(c, d)
-            for c, d in zip(cen, direct, strict=True)]
-
-
-def _up_sum(a: float, b: float) -> float:
-    """a + b rounded up (one rounding: a relative 2 eps suffices)."""
-    return (a + b) * (1 + 4 * np.finfo(float).eps)
 
 
 def rho_curve(ctx: BoundContext, _shared: None, est: RhoEstimate) -> Curve:
@@ -341,8 +489,10 @@ def rho_curve(ctx: BoundContext, _shared: None, est: RhoEstimate) -> Curve:
                            f"{est.values} (a bug: please report it)")
     lip = max(max(cast(float, v) for v in pt.lipschitz) for pt in parts)
     cu = max(cast(float, pt.update_law) for pt in parts)
-    note += (f"; bound: {parts[0].how}; at s = R_op: sup ||dh/dz|| <= {lip:.4g}, "
-             f"c_u = {cu:.4g}")
+    ratio = bound / np.maximum(est.values, 1e-300)
+    note += (f"; bound: {parts[0].how}; at s = R_op: L = {lip:.4g} (the bound of "
+             f"||h(z)|| / ||z||), c_u = {cu:.4g}; certified / estimate per s: " +
+             ", ".join(f"x{r:.3g}" for r in ratio))
     return Curve("rho", est.s, est.values, bound, dominant=est.dominant, note=note)
 
 

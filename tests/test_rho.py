@@ -1,0 +1,163 @@
+"""The certified rho(s) (verify/rho.py) against independent computations.
+
+- Soundness: at fresh random points of the domain (t, the trajectory parameters, the weights
+  in their balls, z at a random radius <= s), ||N_tilde(z)|| / ||z||, evaluated directly from
+  the error system, never exceeds the certified rho(s).
+- Tightness on the linear vehicle (examples/linear_hold_certified.yaml: M = 2 I, D = 3 I,
+  a surge that starts at rest): the certificate is within 1.5x of the estimate and of the
+  closed-form linearisation norm ||A||_2 of tests/test_design.py (A = dh/dz(0) at zero
+  attitude and rest, reached at t = 0), which it must also lie above.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+from auvsym.verify import rho as rh
+from auvsym.verify.bounds import BoundContext, BoundSettings, _Builder, _z_syms
+from auvsym.verify.sampling import Evaluator
+
+import auvsym
+
+ROOT = Path(__file__).resolve().parents[1]
+LINEAR = ROOT / "examples" / "linear_hold_certified.yaml"
+BLUEROV = ROOT / "examples" / "bluerov2_station_certified.yaml"
+POINTS = 2000
+
+
+def _rho(path: Path):
+    problem = auvsym.build_problem(path)
+    settings = BoundSettings(samples=400, multistart=1)
+    ctx = BoundContext(problem, problem.gains, settings, Evaluator(compile=False))
+    est = rh.estimate_rho(ctx, None)
+    return problem, est, rh.rho_curve(ctx, None, est)
+
+
+@pytest.fixture(scope="module")
+def linear():
+    return _rho(LINEAR)
+
+
+@pytest.fixture(scope="module")
+def bluerov():
+    return _rho(BLUEROV)
+
+
+def _ball(rng, n: int, size: int, radius: float) -> np.ndarray:
+    """n points uniform in the ball of ``radius`` in R^size, as columns."""
+    d = rng.normal(size=(size, n))
+    d /= np.linalg.norm(d, axis=0)
+    return d * radius * rng.random(n) ** (1.0 / size)
+
+
+def _max_ratio_per_radius(problem, s_grid, seed: int) -> np.ndarray:
+    """max ||N_tilde|| / ||z|| over POINTS fresh random points with ||z|| <= s, per s."""
+    c = problem.controller
+    es = problem.error_system
+    rng = np.random.default_rng(seed)
+    out = np.zeros(len(s_grid))
+    for traj in problem.trajectories:
+        b = _Builder(problem, traj)
+        z = _z_syms()
+        W, V = ca.SX.sym("W", c.n_W), ca.SX.sym("V", c.n_V)
+        Nt = es.N_tilde_function(z[0:6], z[6:12], z[12:18], ca.reshape(W, *c.W_shape),
+                                 ca.reshape(V, *c.V_shape), b.jet, ca.DM(problem.gain_vector))
+        F = b.fn("N_tilde", [z, W, V], Nt).map(POINTS)
+        for k, s in enumerate(s_grid):
+            t = rng.uniform(0.0, traj.horizon, (1, POINTS))
+            if traj.n_parameters:
+                lo, hi = traj.box[:, 0:1], traj.box[:, 1:2]
+                p = lo + (hi - lo) * rng.random((traj.n_parameters, POINTS))
+            else:
+                p = np.zeros((0, POINTS))
+            d = rng.normal(size=(18, POINTS))
+            d /= np.linalg.norm(d, axis=0)
+            zz = d * s * np.maximum(rng.random(POINTS), 1e-3)
+            Ws = _ball(rng, POINTS, c.n_W, math.sqrt(c.W_B))
+            Vs = _ball(rng, POINTS, c.n_V, math.sqrt(c.V_B))
+            N = np.asarray(F(t, p, zz, Ws, Vs))
+            ratio = np.linalg.norm(N, axis=0) / np.linalg.norm(zz, axis=0)
+            out[k] = max(out[k], float(ratio.max()))
+    return out
+
+
+@pytest.mark.parametrize("case", ["linear", "bluerov"])
+def test_certified_rho_lies_above_the_ratio_at_fresh_random_points(case, request):
+    problem, est, curve = request.getfixturevalue(case)
+    assert curve.certified and curve.method == "bound"
+    bound = np.asarray(curve.bound)
+    assert np.all(np.diff(bound) >= 0)
+    assert np.all(est.values <= bound)
+    worst = _max_ratio_per_radius(problem, curve.s, seed=2026)
+    assert np.all(worst <= bound), (worst, bound)
+    # not vacuous: the random points reach a sizeable part of the attained sup
+    assert np.all(worst >= 0.2 * est.values), (worst, est.values)
+
+
+def closed_form_A(k1: float, alpha: float, m: float = 2.0, d: float = 3.0) -> np.ndarray:
+    """dh/dz(0) of the decoupled linear vehicle at zero attitude and rest (as in
+    tests/test_design.py)."""
+    M, D, identity = m * np.eye(6), d * np.eye(6), np.eye(6)
+    return np.hstack([k1**2 * (k1 * M - D),
+                      -k1**2 * M + k1 * D - alpha * ((k1 + alpha) * M - D) + identity,
+                      (k1 + alpha) * M - D])
+
+
+def test_linear_vehicle_certificate_within_1_5x_of_estimate_and_linearisation(linear):
+    problem, est, curve = linear
+    g = problem.gains
+    k1, alpha = float(np.min(g["k1"])), float(np.min(g["alpha"]))
+    assert np.all(g["k1"] == k1) and np.all(g["alpha"] == alpha)
+    a2 = float(np.linalg.norm(closed_form_A(k1, alpha), 2))
+    # the surge starts at rest, so dh/dz(0) at t = 0 is the closed form: rho >= ||A||_2
+    traj = problem.trajectories[0]
+    jet0 = np.asarray(traj.jet_function(0.0, traj.nominal_vector))
+    es = problem.error_system
+    z = ca.SX.sym("z", 18)
+    h = es.S_function(z[0:6], z[6:12], z[12:18], jet0, ca.DM(problem.gain_vector))[1] + z[6:12]
+    A0 = np.asarray(ca.Function("J", [z], [ca.jacobian(h, z)])(np.zeros(18)))
+    np.testing.assert_allclose(A0, closed_form_A(k1, alpha), rtol=0, atol=1e-12)
+    bound = np.asarray(curve.bound)
+    assert np.all(bound >= a2)
+    assert np.all(bound <= 1.5 * a2), (bound / a2)
+    assert np.all(bound <= 1.5 * est.values), (bound / est.values)
+    assert np.all(est.values >= a2 * (1 - 1e-3))
+
+
+def test_second_order_form_is_refused_on_non_smooth_graphs():
+    """fabs and sign have derivatives that jump, which AD differentiates as if they did not:
+    the second-order form must not be used on such a graph."""
+    x = ca.SX.sym("x", 2)
+    assert rh.is_smooth(ca.Function("f", [x], [ca.sin(x[0]) * x[1] ** 2 + ca.exp(x[1])]))
+    assert not rh.is_smooth(ca.Function("g", [x], [ca.fabs(x[0]) * x[1]]))
+    assert not rh.is_smooth(ca.Function("g", [x], [ca.sign(x[0]) * x[1]]))
+    assert not rh.is_smooth(ca.Function("g", [x], [ca.fmax(x[0], x[1])]))
+
+
+def test_interval_matrix_norm_bounds_every_member():
+    """sup ||A||_2 over an interval matrix, against the norms of random members and of the
+    vertices, and the two bounds it takes the smaller of."""
+    rng = np.random.default_rng(3)
+    mid = rng.normal(size=(6, 18)) * 10
+    rad = np.abs(rng.normal(size=(6, 18)))
+    lo, hi = mid - rad, mid + rad
+    ub = rh._interval_matrix_norm(lo, hi)
+    members = lo + (hi - lo) * rng.random((3000, 6, 18))
+    members[:1000] = np.where(rng.random((1000, 6, 18)) < 0.5, lo, hi)  # vertices
+    assert np.linalg.norm(members, 2, axis=(1, 2)).max() <= ub
+    mag = np.maximum(np.abs(lo), np.abs(hi))
+    assert ub <= np.linalg.norm(mag, 2) * (1 + 1e-9)
+    assert ub <= (np.linalg.norm(mid, 2) + np.linalg.norm(rad, 2)) * (1 + 1e-9)
+
+
+def test_radial_weights_partition_the_segment():
+    radii = np.array([0.1, 0.2, 0.25, 0.3, 0.4])
+    w1, w2, n = rh._radial_weights(radii, 0.3)
+    assert n == 4
+    assert w1.sum() == pytest.approx(1.0, abs=1e-15)
+    assert w2.sum() == pytest.approx(0.5, abs=1e-15)  # int_0^1 (1 - tau) dtau
+    np.testing.assert_allclose(w1, [1 / 3, 1 / 3, 1 / 6, 1 / 6], rtol=1e-14)
