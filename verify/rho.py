@@ -255,7 +255,10 @@ def _h_ratio_bounds(b, z, h, s_grid) -> tuple[list[float | None], str]:
 
     - Mean value along the segment: h(z) = int_0^1 dh/dz(tau z) z dtau, and tau z lies in the
       ball of radius tau_j s for tau <= tau_j, so ||h(z)|| / ||z|| <= sum_j (tau_j -
-      tau_(j-1)) L1(r_j) with L1(r) >= sup ||dh/dz||_2 over the ball of radius r.
+      tau_(j-1)) L1(r_j) with L1(r) >= sup ||dh/dz||_2 over the ball of radius r: the
+      smaller of the enclosures over the box [-r, r]^18 and over the 18 boxes of
+      :func:`_cover_norms` (at :data:`COVER_STEPS` radii; a radius between uses the next
+      one up).
     - Second order (only when h is smooth, :func:`is_smooth`, linear in r, and the graph is
       small, :data:`CENTRED_MAX_INSTRUCTIONS`): h(z) = A0 z + int_0^1 (1 - tau) d2h(tau z)[z,
       z] dtau with A0 = dh/dz(0), so ||h(z)|| / ||z|| <= ||A0||_2 + s sum_j int_(tau_(j-1))^
@@ -278,6 +281,18 @@ def _h_ratio_bounds(b, z, h, s_grid) -> tuple[list[float | None], str]:
     G = b.fn("dh_dz", [z], ca.vec(Jh))
     enc = _piecewise_matrix_norms(G, balls, [(6, 18, None)])
     L1 = [None if e is None else e[0] for e in enc]
+    # a tighter cover of the ball at fewer radii: at most one |z_i| exceeds r / sqrt(2), so
+    # the ball lies in the union over i of the boxes with |z_i| <= r and every other
+    # |z_j| <= r / sqrt(2); a ball of radius r_j lies in the cover of any radius >= r_j
+    radii_c = np.unique(np.concatenate([s_grid, smax * np.arange(1, COVER_STEPS + 1)
+                                        / COVER_STEPS]))
+    cover = _cover_norms(G, b.time_blocks(), radii_c)
+    for j, r in enumerate(radii):
+        k = int(np.searchsorted(radii_c, r))  # the first cover radius >= r
+        ck = cover[k] if k < len(radii_c) else None
+        if ck is not None:
+            d = L1[j]
+            L1[j] = ck if d is None else np.minimum(d, ck)
     second = None
     if is_smooth(G):
         radii2 = np.unique(np.concatenate([s_grid, smax * np.arange(
@@ -310,6 +325,30 @@ def _h_ratio_bounds(b, z, h, s_grid) -> tuple[list[float | None], str]:
                 "s sum_j int (1 - tau) dtau lambda(tau_j s), lambda bounding the second "
                 "derivative of h block by block (e1, e2, r; h is linear in r) and row by row")
     return out, how
+
+
+#: Radii at which the ball is also covered by the 18 boxes of :func:`_cover_norms`.
+COVER_STEPS = 12
+
+
+def _cover_norms(G, time_blocks, radii) -> list[np.ndarray | None]:
+    """Per radius r and time piece, a certified sup of ||dh/dz||_2 over the ball of radius r
+    through the cover of the ball by 18 boxes: the i-th has |z_i| <= r and |z_j| <= r /
+    sqrt(2) for j != i (two coordinates above r / sqrt(2) would put z outside the ball).
+    The largest of the 18 bounds; None where one is not finite."""
+    sets = []
+    for r in radii:
+        for i in range(18):
+            hi = np.full(18, float(r) / math.sqrt(2.0) * (1 + 1e-12))
+            hi[i] = float(r) * (1 + 1e-12)
+            sets.append([*time_blocks, Block.interval("z", -hi, hi)])
+    enc = _piecewise_matrix_norms(G, sets, [(6, 18, None)])
+    out: list[np.ndarray | None] = []
+    for j in range(len(radii)):
+        part = enc[18 * j:18 * (j + 1)]
+        out.append(None if any(e is None for e in part)
+                   else np.max([cast(list, e)[0] for e in part], axis=0))
+    return out
 
 
 def _second_order(b, z, Jh, radii) -> tuple[np.ndarray, list[np.ndarray | None]] | None:
