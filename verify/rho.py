@@ -391,18 +391,18 @@ def _second_order(b, z, Jh, radii) -> tuple[np.ndarray, list[np.ndarray | None]]
         if cb is None:
             lams.append(None)
             continue
-        lam = np.empty(TIME_PIECES)
-        for i in range(TIME_PIECES):
-            c = {p: cb[j][i] for j, p in enumerate(pairs)}
-            off = float(_up(0.5 * (c[0, 1] + c[1, 0])))
-            C = np.array([[c[0, 0], off, c[2, 0]],
-                          [off, c[1, 1], c[2, 1]],
-                          [c[2, 0], c[2, 1], 0.0]])
-            # a nonnegative symmetric matrix: lambda_max = ||C||_2 (rounded up)
-            rowwise = float(_up(math.sqrt(float(_up(sum(
-                float(_up(cb[j][i] ** 2)) for j in range(len(pairs), len(specs))))))))
-            lam[i] = min(_norm_up(C), rowwise)
-        lams.append(lam)
+        c = {p: cb[j] for j, p in enumerate(pairs)}  # each (pieces,)
+        off = _up(0.5 * (c[0, 1] + c[1, 0]))
+        nil = np.zeros(TIME_PIECES)
+        C = np.stack([np.stack([c[0, 0], off, c[2, 0]], axis=-1),
+                      np.stack([off, c[1, 1], c[2, 1]], axis=-1),
+                      np.stack([c[2, 0], c[2, 1], nil], axis=-1)], axis=-2)
+        # a nonnegative symmetric matrix: lambda_max = ||C||_2 (rounded up); the row bound
+        # has 12 roundings (squares, sums, sqrt) of at most eps / 2 each: a relative 1e-12
+        # covers them
+        sq = np.sum([cb[j] ** 2 for j in range(len(pairs), len(specs))], axis=0)
+        rowwise = np.sqrt(sq) * (1 + 1e-12)
+        lams.append(np.minimum(_norm_up(C), rowwise))
     return a0_piece, lams
 
 
@@ -411,24 +411,29 @@ def _up(x):
     return np.asarray(x) * (1 + 4 * np.finfo(float).eps)
 
 
-def _norm_up(A: np.ndarray) -> float:
-    """||A||_2 of a float matrix, rounded up: numpy's SVD is backward stable with a relative
-    error of a few n eps; a relative 1e-10 covers it."""
-    return float(np.linalg.norm(A, 2)) * (1 + 1e-10) + 1e-300
+def _norm_up(A: np.ndarray):
+    """||A||_2 of a float matrix (or of each of a stack, the last two axes), rounded up:
+    numpy's SVD is backward stable with a relative error of a few n eps; a relative 1e-10
+    covers it."""
+    return np.linalg.norm(A, 2, axis=(-2, -1)) * (1 + 1e-10) + 1e-300
 
 
-def _interval_matrix_norm(lo: np.ndarray, hi: np.ndarray) -> float:
-    """A certified upper bound of sup ||A||_2 over lo <= A <= hi (entrywise, finite ends):
-    the smaller of ||M||_2 with M = max(|lo|, |hi|) (|A| <= M, and the spectral norm is
-    monotone on nonnegative matrices) and ||A_mid||_2 + ||A_rad||_2 with A_mid any float
-    matrix and A_rad >= |A - A_mid| entrywise (rounded up)."""
+def _interval_matrix_norm(lo: np.ndarray, hi: np.ndarray):
+    """A certified upper bound of sup ||A||_2 over lo <= A <= hi (entrywise, finite ends; a
+    stack of matrices along the leading axes gives one bound each): the smaller of ||M||_2
+    with M = max(|lo|, |hi|) (|A| <= M, and the spectral norm is monotone on nonnegative
+    matrices) and ||A_mid||_2 + ||A_rad||_2 with A_mid any float matrix and A_rad >=
+    |A - A_mid| entrywise (rounded up)."""
     mag = np.maximum(np.abs(lo), np.abs(hi))
     best = _norm_up(mag)
     mid = 0.5 * lo + 0.5 * hi
-    if np.all(np.isfinite(mid)):
-        rad = np.nextafter(np.maximum(hi - mid, mid - lo), np.inf)
-        best = min(best, float(_up(_norm_up(mid) + _norm_up(rad))))
-    return best
+    ok = np.all(np.isfinite(mid), axis=(-2, -1))
+    mid = np.where(np.isfinite(mid), mid, 0.0)
+    rad = np.nextafter(np.maximum(hi - mid, mid - lo), np.inf)
+    rad = np.where(np.isfinite(rad), rad, 0.0)
+    centred = _up(_norm_up(mid) + _norm_up(rad))
+    out = np.where(ok, np.minimum(best, centred), best)
+    return float(out) if out.ndim == 0 else out
 
 
 def _piecewise_matrix_norms(F, block_sets, specs, pieces: int = TIME_PIECES
@@ -487,10 +492,10 @@ def _piecewise_matrix_norms(F, block_sets, specs, pieces: int = TIME_PIECES
             else:  # a row -1 is a structural zero
                 slo = np.where((rows >= 0)[:, None], flo[np.maximum(rows, 0)], 0.0)
                 shi = np.where((rows >= 0)[:, None], fhi[np.maximum(rows, 0)], 0.0)
-            per_spec.append(np.array([
-                _interval_matrix_norm(slo[:, i].reshape((m, n), order="F"),
-                                      shi[:, i].reshape((m, n), order="F"))
-                for i in range(pieces)]))
+            # (m n, pieces) -> (pieces, m, n), column-major within each matrix
+            per_spec.append(_interval_matrix_norm(
+                slo.T.reshape((pieces, n, m)).transpose(0, 2, 1),
+                shi.T.reshape((pieces, n, m)).transpose(0, 2, 1)))
         out.append(per_spec)
     return out
 
