@@ -241,7 +241,7 @@ def _radial_weights(radii: np.ndarray, s: float) -> tuple[np.ndarray, np.ndarray
     tau[-1] = 1.0
     prev = np.concatenate([[0.0], tau[:-1]])
     w1 = tau - prev
-    w2 = w1 - 0.5 * (tau**2 - prev**2)
+    w2 = w1 * (1.0 - 0.5 * (tau + prev))  # int (1 - tau) dtau, without cancellation
     return w1, w2, n
 
 
@@ -317,7 +317,8 @@ def _h_ratio_bounds(b, z, h, s_grid) -> tuple[list[float | None], str]:
     how = ("||h(z)|| / ||z|| (h = S_dot + e2, h(0) = 0) by the mean value theorem along the "
            "segment from 0 to z, sum_j (tau_j - tau_(j-1)) sup ||dh/dz||_2 over the balls of "
            f"radius tau_j s ({RADIAL_STEPS} radial steps up to R_op), dh/dz enclosed over "
-           f"[-r, r]^18 and {TIME_PIECES} pieces of the time block, the parameter box whole; "
+           "[-r, r]^18 and over a cover of the ball by 18 boxes (one |z_i| <= r, the others "
+           f"<= r / sqrt 2), {TIME_PIECES} pieces of the time block, the parameter box whole; "
            "||A||_2 <= min(||M||_2, ||A_mid||_2 + ||A_rad||_2) for |A| <= M, |A - A_mid| <= "
            "A_rad")
     if second is not None:
