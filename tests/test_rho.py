@@ -161,3 +161,51 @@ def test_radial_weights_partition_the_segment():
     assert w1.sum() == pytest.approx(1.0, abs=1e-15)
     assert w2.sum() == pytest.approx(0.5, abs=1e-15)  # int_0^1 (1 - tau) dtau
     np.testing.assert_allclose(w1, [1 / 3, 1 / 3, 1 / 6, 1 / 6], rtol=1e-14)
+
+
+class _FakeBuilder:
+    """What :func:`verify.rho._h_ratio_bounds` needs of a trajectory's builder: a time block
+    [0, 1], no parameters, and Functions of (t, p, ...)."""
+
+    def __init__(self):
+        self.t = ca.SX.sym("t")
+        self.p = ca.SX.sym("p", 0)
+
+    def time_blocks(self):
+        from auvsym.verify.sampling import Block
+
+        return [Block.interval("t", 0.0, 1.0), Block.interval("p", [], [])]
+
+    def fn(self, name, extra_syms, out):
+        return ca.Function(name, [self.t, self.p, *extra_syms], [out])
+
+
+@pytest.mark.parametrize("kink", [False, True])
+def test_h_ratio_bound_is_exact_for_a_linear_h_and_sound_for_a_nonlinear_one(kink):
+    """h(z) = A(t) z: sup ||h|| / ||z|| = sup_t ||A(t)||_2, which both forms must reach (the
+    second-order one exactly, the mean-value one up to the time pieces). With a quadratic
+    term (smooth, or through fabs) the bound must lie above sampled ratios."""
+    rng = np.random.default_rng(5)
+    A = rng.normal(size=(6, 18))
+    b = _FakeBuilder()
+    z = ca.SX.sym("z", 18)
+    Az = ca.mtimes(ca.DM(A) * (1 + 0.1 * ca.sin(0.0 * b.t)), z)  # constant in t
+    s_grid = np.array([0.1, 0.2, 0.3])
+    L, _ = rh._h_ratio_bounds(b, z, Az + (0 * ca.fabs(z[0]) if kink else 0), s_grid)
+    a2 = np.linalg.norm(A, 2)
+    assert np.all(np.asarray(L) >= a2)
+    assert np.all(np.asarray(L) <= a2 * (1 + 1e-8)), (np.asarray(L) / a2)
+    quad = ca.vertcat(*[z[6 + i] * (ca.fabs(z[i]) if kink else z[i]) for i in range(6)])
+    L, _ = rh._h_ratio_bounds(b, z, Az + 5.0 * quad, s_grid)
+    F = ca.Function("h", [z], [Az + 5.0 * quad])
+    for s, bound in zip(s_grid, L, strict=True):
+        Z = _ball(rng, 3000, 18, s)
+        # and points on the sphere along e_i +- e_(6+i), where the quadratic term is largest
+        for i in range(6):
+            d = np.zeros(18)
+            d[i], d[6 + i] = 1.0, rng.choice([-1.0, 1.0])
+            Z[:, 100 * i:100 * (i + 1)] = np.outer(d, s * rng.random(100) / math.sqrt(2))
+        H = np.asarray(F(Z))
+        ratio = np.linalg.norm(H, axis=0) / np.linalg.norm(Z, axis=0)
+        assert ratio.max() <= bound
+        assert bound <= 1.5 * (a2 + 5.0 * s), (bound, a2)

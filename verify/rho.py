@@ -475,7 +475,7 @@ def _piecewise_matrix_norms(F, block_sets, specs, pieces: int = TIME_PIECES
         olo, ohi = IntervalFunction(G).evaluate([np.hstack(Ls)], [np.hstack(Hs)])
     except (NotImplementedError, ValueError):
         return [None] * len(block_sets)
-    nz = np.asarray(G.sparsity_out(0).row())  # structural nonzeros of the output
+    nz = np.asarray(G.sparsity_out(0).row(), dtype=int)  # structural nonzeros of the output
     size = G.size1_out(0) * G.size2_out(0)
     out: list[list[np.ndarray] | None] = []
     for k in range(len(block_sets)):
