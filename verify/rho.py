@@ -1,0 +1,583 @@
+"""rho(s) of Theorem 2 (docs/formulation.md section 6, docs/check-gains.md "rho"): the
+nondecreasing function with ||N_tilde(z)|| <= rho(||z||) ||z||, z = [e1; e2; r], over
+||z|| <= s, the trajectory set and the weight balls.
+
+Its estimate (:func:`estimate_rho`: sampling and local maximisation, a lower bound of the sup)
+and its certified bound (:func:`rho_curve`: the weight-free part h(z) = S_dot + e2 through the
+mean value theorem and interval enclosures of dh/dz, plus the update-law constant c_u ||e2||).
+The shared machinery (the function builder, the blocks, the interval certifier) is
+:mod:`.bounds`'s; this module imports from it, never the reverse.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple, cast
+
+import casadi as ca
+import numpy as np
+from auvsym.verify import lift
+from auvsym.verify.bounds import (
+    GAINS_SIZE,
+    BoundContext,
+    _Builder,
+    _gains_block,
+    _kappa,
+    _set_horizon,
+    _weight_blocks,
+    _z_syms,
+    estimate_window,
+    joint_domain,
+    lift_blocks,
+)
+from auvsym.verify.figures import Curve
+from auvsym.verify.sampling import (
+    Block,
+    Domain,
+    _split,
+    chunk_for,
+    local_max,
+    local_objective,
+    local_problem,
+    sample_domain,
+)
+
+from auvsym.control import network as nn
+from auvsym.control.rise_nn import gain_vector
+
+__all__ = ["RhoEstimate", "RHO_NOTE", "estimate_rho", "RhoBoundParts", "update_law_constant",
+           "update_law_coefficient", "CENTRED_MAX_INSTRUCTIONS", "rho_curve", "report_rho",
+           "through_s_dot"]
+
+
+class RhoEstimate(NamedTuple):
+    """rho on its grid (made nondecreasing) and the dominant term at the largest radius."""
+
+    s: np.ndarray
+    values: np.ndarray
+    dominant: str
+
+
+RHO_NOTE = ("rho(s) >= sup ||N_tilde|| / ||z|| over ||z|| <= s, made nondecreasing; between "
+            "grid points the value at the next point up is used")
+
+
+def estimate_rho(ctx: BoundContext, _shared: None) -> RhoEstimate:
+    """rho(s) on a grid up to R_op: estimates of sup ||N_tilde|| / ||z|| (nondecreasing).
+
+    One sampling pass serves every grid point: z is drawn with its radius uniform in
+    [0, R_op] (so the small balls are populated too), and the sample with ||z|| <= s_j
+    count for rho(s_j); then local maximisation inside each ball from its best samples.
+    """
+    problem, settings, gains = ctx.problem, ctx.settings, ctx.gains
+    R = problem.region.R_op
+    es = problem.error_system
+    c = problem.controller
+    s_grid = R * np.linspace(1.0 / settings.rho_points, 1.0, settings.rho_points)
+    vals = np.zeros_like(s_grid)
+    dominant = ""
+    rng = np.random.default_rng(settings.seed + 41)
+    for traj in problem.trajectories:
+        b = _Builder(problem, traj)
+        z = _z_syms()
+        W = ca.SX.sym("W", c.n_W)
+        V = ca.SX.sym("V", c.n_V)
+        Wm, Vm = ca.reshape(W, *c.W_shape), ca.reshape(V, *c.V_shape)
+        g = ca.SX.sym("gains", GAINS_SIZE)
+        Nt = es.N_tilde_function(z[0:6], z[6:12], z[12:18], Wm, Vm, b.jet, g)
+        ratio = Nt / ca.sqrt(ca.sumsqr(z) + 1e-300)
+        F = b.fn("rho", [z, W, V, g], ratio)
+        # past the horizon too where the figure holds for every t >= 0 (estimate_window)
+        blocks = estimate_window(F, [*b.time_blocks(), Block.ball("z", 18, R),
+                                     *_weight_blocks(problem), _gains_block(ctx)])
+        n = settings.samples
+        # the map and the local objective (the same for every ball radius) side by side
+        ctx.evaluator.prepare([(F, chunk_for(n))],
+                              [local_objective(F, Domain(tuple(blocks)))]
+                              if settings.multistart > 0 else [])
+        cols = sample_domain(Domain(tuple(blocks)), n, rng)
+        d = rng.normal(size=(18, n))
+        d /= np.linalg.norm(d, axis=0)
+        rad = R * np.maximum(rng.random(n), 1e-3)
+        cols[2] = d * rad
+        Y = ctx.evaluator.evaluate(F, cols)
+        nrm = np.sqrt(np.sum(Y**2, axis=0))
+        nrm = np.where(np.isfinite(nrm), nrm, -np.inf)
+        per_start = max(1, settings.multistart // max(1, len(s_grid) // 2))
+        for j, s in enumerate(s_grid):
+            inside = np.flatnonzero(rad <= s)
+            if inside.size == 0:
+                continue
+            best = inside[np.argsort(nrm[inside])[::-1][:per_start]]
+            dom_j = Domain((*blocks[:2], Block.ball("z", 18, s), *blocks[3:]))
+            cand = float(nrm[best[0]])
+            arg = [col[:, best[0]] for col in cols]
+            if settings.multistart > 0:
+                objf = local_problem(F, dom_j, evaluator=ctx.evaluator)
+                for i in best:
+                    x = local_max(objf, dom_j, [col[:, i] for col in cols])
+                    pt = _split(x, dom_j)
+                    v = float(np.linalg.norm(np.asarray(F(*pt))))
+                    if np.isfinite(v) and v > cand:
+                        cand, arg = v, pt
+            if cand > vals[j]:
+                vals[j] = cand
+                if j == len(s_grid) - 1:
+                    dominant = _rho_dominant(problem, traj, gains, arg, cand)
+    return RhoEstimate(s_grid, np.maximum.accumulate(vals), dominant)
+
+
+def _rho_dominant(problem, traj, gains, arg, cand: float) -> str:
+    es = problem.error_system
+    zz = np.asarray(arg[2]).ravel()
+    jet = np.asarray(traj.jet_function(float(np.asarray(arg[0]).ravel()[0]),
+                                       np.asarray(arg[1]).ravel()))
+    Sd = es.S_function(zz[0:6], zz[6:12], zz[12:18], jet, gain_vector(gains))[1]
+    sd = float(np.linalg.norm(np.asarray(Sd))) / max(cast(float, np.linalg.norm(zz)), 1e-300)
+    return ("S_dot (terms like M k1^2 e1 and M k1 J r): ||S_dot||/||z|| = "
+            f"{sd:.3g} of {cand:.3g}" if sd >= 0.5 * cand else
+            "the update-law terms W_hat_dot^T sigma, W_hat^T sigma' "
+            f"V_hat_dot^T gamma_d (||S_dot||/||z|| = {sd:.3g} of "
+            f"{cand:.3g})")
+
+
+class RhoBoundParts(NamedTuple):
+    """One trajectory's certified pieces of rho(s): the bounds L(s) of ||h(z)|| / ||z|| for the
+    weight-free part h(z) = S_dot + e2 on the grid (None where interval arithmetic gave none)
+    and the constant of the update-law terms (None when the sups it needs are not
+    certified)."""
+
+    trajectory: str
+    lipschitz: list[float | None]
+    update_law: float | None
+    how: str
+    t_domain: str = ""
+
+
+def update_law_constant(problem, g1: float, g01: float) -> float:
+    """c_u with ||W_hat_dot^T sigma + W_hat^T sigma' V_hat_dot^T gamma_d|| <= c_u ||e2|| on
+    the weight balls (docs/check-gains.md, "rho"), given sup ||gamma_d_dot|| = ``g1`` and
+    sup ||gamma_d|| ||gamma_d_dot|| = ``g01`` (at the same t).
+
+    ||proj(Y)||_F <= kappa ||Y||_F (an oblique projector), ||sigma'||_2 <= 1/4,
+    ||sigma||_2 <= sqrt(N2 + 1) (logistic values in (0, 1), bias 1), ||A||_2 <= ||A||_F:
+
+    - ||W_hat_dot^T sigma|| <= kappa1 lambda1 (1/4) sqrt(V_B) g1 sqrt(N2 + 1) ||e2||;
+    - ||W_hat^T sigma' V_hat_dot^T gamma_d|| <= sqrt(W_B) (1/4) kappa2 lambda2 (1/4)
+      sqrt(W_B) g1 g0 ||e2||.
+    """
+    c = problem.controller
+    k1, l1 = _kappa(c.Gamma1)
+    k2, l2 = _kappa(c.Gamma2)
+    return update_law_coefficient(k1 * l1, k2 * l2, c.W_B, c.V_B, c.W_shape[0] - 1, g1, g01)
+
+
+def update_law_coefficient(kl1: float, kl2: float, W_B: float, V_B: float, n2: int,
+                           g1: float, g01: float) -> float:
+    """c_u of :func:`update_law_constant` from its pieces, ``kl_i`` = kappa_i
+    lambda_max(Gamma_i) (linear in them: the design search uses that)."""
+    d1 = nn.LOGISTIC_D1_MAX
+    return kl1 * d1 * math.sqrt(V_B) * math.sqrt(n2 + 1) * g1 + kl2 * d1 * d1 * W_B * g01
+
+
+def _rho_parts(ctx: BoundContext, traj, s_grid) -> RhoBoundParts:
+    """Certified pieces of rho on one trajectory: L(s) >= sup ||h(z)|| / ||z|| over the ball
+    by :func:`_h_ratio_bounds`, and the update-law constant c_u, whose sups of
+    ||gamma_d_dot|| and ||gamma_d|| ||gamma_d_dot|| come from interval arithmetic too."""
+    problem, settings = ctx.problem, ctx.settings
+    es = problem.error_system
+    g = ca.DM(gain_vector(ctx.gains))
+    b = _Builder(problem, traj)
+    z = _z_syms()
+    S_dot = es.S_function(z[0:6], z[6:12], z[12:18], b.jet, g)[1]
+    h = S_dot + z[6:12]
+    # every t >= 0 when h's sinusoids of t lift to angles (then every derivative of h in z
+    # lifts too: each enclosure below refuses to fall back to [0, T] on its own)
+    all_time = lift.lift_time(b.fn("h", [z], h), 0).all_time
+    lips, how_h = _h_ratio_bounds(b, z, h, s_grid, all_time)
+    gd, gdd = nn.gamma_d(b.jet), nn.gamma_d_dot(b.jet)
+    tb = b.time_blocks()
+    c1 = b.certify(b.fn("gamma_d_dot", [], gdd), tb, settings, components=False)
+    c01 = b.certify(b.fn("g0g1", [], ca.norm_2(gd) * ca.norm_2(gdd)), tb, settings,
+                    components=False)
+    g1, g01 = c1.upper, c01.upper
+    cu = None if g1 is None or g01 is None else update_law_constant(problem, g1, g01)
+    t_domain = joint_domain([lift.ALL_TIME if all_time else lift.horizon_domain(traj.horizon),
+                             c1.t_domain, c01.t_domain])
+    how = (f"{how_h}; plus the update-law terms <= c_u ||e2|| (closed form through kappa, "
+           "lambda_max(Gamma), the radii and the certified sups of ||gamma_d_dot|| and "
+           "||gamma_d|| ||gamma_d_dot||)")
+    return RhoBoundParts(traj.name, lips, cu, how, t_domain)
+
+
+#: Pieces of the first coordinate of the time block (t today) every enclosure is cut into.
+TIME_PIECES = 64
+
+#: The blocks of z = [e1; e2; r] (the second-order form bounds its terms block by block).
+_Z_BLOCKS = (slice(0, 6), slice(6, 12), slice(12, 18))
+
+#: SX operations of which every composition is C-infinity wherever its interval enclosure is
+#: finite (a pole, the edge of a domain, gives an infinite enclosure of some derivative).
+#: A graph with any other operation (fabs, sign, fmin, if_else, comparisons, ...) may have
+#: a derivative that jumps, which AD differentiates as if it did not: the second-order form
+#: is not used on it.
+_SMOOTH_OPS = frozenset(
+    getattr(ca, f"OP_{n}") for n in (
+        "CONST", "INPUT", "OUTPUT", "PARAMETER", "ADD", "SUB", "MUL", "DIV", "NEG", "SQ",
+        "TWICE", "INV", "SIN", "COS", "TAN", "EXP", "LOG", "SQRT", "POW", "CONSTPOW", "TANH",
+        "SINH", "COSH", "ATAN", "ASIN", "ACOS", "ERF", "ATAN2", "EXPM1", "LOG1P", "ASINH",
+        "ACOSH", "ATANH")
+    if hasattr(ca, f"OP_{n}"))
+
+
+def is_smooth(F: ca.Function) -> bool:
+    """True when the SX Function uses only the operations of :data:`_SMOOTH_OPS`."""
+    return all(F.instruction_id(k) in _SMOOTH_OPS for k in range(F.n_instructions()))
+
+
+#: Radii of the balls the enclosures are taken over: the grid's and this many equal steps up
+#: to its largest radius (the radial integrals of :func:`_h_ratio_bounds` sum over them).
+RADIAL_STEPS = 48
+#: The same for the second derivative (a larger graph, so fewer radii).
+RADIAL_STEPS_SECOND = 12
+
+
+def _radial_weights(radii: np.ndarray, s: float) -> tuple[np.ndarray, np.ndarray, int]:
+    """The partition tau_j = radii_j / s of [0, 1] (radii_j <= s, the last one s) and its
+    weights: int dtau and int (1 - tau) dtau over [tau_(j-1), tau_j]. Returns them and how
+    many radii they use (the first ones)."""
+    n = int(np.searchsorted(radii, s * (1 + 1e-12), side="right"))
+    if n == 0 or radii[n - 1] < s:
+        raise ValueError(f"rho: the radius {s} is not among the radii of the enclosures")
+    tau = radii[:n] / s
+    tau[-1] = 1.0
+    prev = np.concatenate([[0.0], tau[:-1]])
+    w1 = tau - prev
+    w2 = w1 * (1.0 - 0.5 * (tau + prev))  # int (1 - tau) dtau, without cancellation
+    return w1, w2, n
+
+
+def _h_ratio_bounds(b, z, h, s_grid, all_time: bool = False
+                    ) -> tuple[list[float | None], str]:
+    """Certified L(s) >= sup ||h(z)|| / ||z|| over ||z|| <= s, t and p, for each s of the grid,
+    with h(0) = 0 (h = S_dot + e2). Both forms below are evaluated on each of
+    :data:`TIME_PIECES` pieces of the time block (t is the same along a segment from 0 to z),
+    the parameter box whole, and the smaller is kept per piece; L(s) is the largest over the
+    pieces. With 0 = tau_0 < tau_1 < ... < tau_n = 1 and r_j >= tau_j s the radii of
+    balls over which the derivatives are enclosed (the box [-r_j, r_j]^18 holds the ball):
+
+    - Mean value along the segment: h(z) = int_0^1 dh/dz(tau z) z dtau, and tau z lies in the
+      ball of radius tau_j s for tau <= tau_j, so ||h(z)|| / ||z|| <= sum_j (tau_j -
+      tau_(j-1)) L1(r_j) with L1(r) >= sup ||dh/dz||_2 over the ball of radius r: the
+      smaller of the enclosures over the box [-r, r]^18 and over the 18 boxes of
+      :func:`_cover_norms` (at :data:`COVER_STEPS` radii; a radius between uses the next
+      one up).
+    - Second order (only when h is smooth, :func:`is_smooth`, linear in r, and the graph is
+      small, :data:`CENTRED_MAX_INSTRUCTIONS`): h(z) = A0 z + int_0^1 (1 - tau) d2h(tau z)[z,
+      z] dtau with A0 = dh/dz(0), so ||h(z)|| / ||z|| <= ||A0||_2 + s sum_j int_(tau_(j-1))^
+      (tau_j) (1 - tau) dtau lambda(r_j), where ||d2h(xi)[z, z]|| <= lambda(r) ||z||^2 on the
+      ball of radius r: the smaller of two bounds, block by block (e1, e2, r: ||d2h_ab[x,
+      y]|| <= c_ab ||x|| ||y|| with c_ab >= ||mat(d2h_ab)||_2, mat: 6 x (n_a n_b), since
+      ||x (x) y|| = ||x|| ||y||; d2h_rr = 0; then lambda_max of the symmetric 3 x 3 matrix
+      of the c_ab), and row by row (|z^T H_i z| <= ||H_i||_2 ||z||^2 for the Hessian H_i of
+      h_i, so sqrt(sum_i ||H_i||_2^2)). A0 is enclosed over time only.
+
+    Every matrix norm is bounded by :func:`_interval_matrix_norm` of an interval enclosure.
+    ``all_time``: every enclosure over every t >= 0, the time block lifted to angles
+    (:func:`_piecewise_matrix_norms`); else over the time block as it is.
+    """
+    s_grid = np.asarray(s_grid, float)
+    smax = float(np.max(s_grid))
+    radii = np.unique(np.concatenate([s_grid, smax * np.arange(1, RADIAL_STEPS + 1)
+                                      / RADIAL_STEPS]))
+    # boxes a little wider than the radii: tau z stays inside whatever the rounding of tau_j
+    balls = [[*b.time_blocks(), Block.ball("z", 18, float(r) * (1 + 1e-12))] for r in radii]
+    Jh = ca.jacobian(h, z)
+    G = b.fn("dh_dz", [z], ca.vec(Jh))
+    enc = _piecewise_matrix_norms(G, balls, [(6, 18, None)], all_time=all_time)
+    L1 = [None if e is None else e[0] for e in enc]
+    # a tighter cover of the ball at fewer radii: at most one |z_i| exceeds r / sqrt(2), so
+    # the ball lies in the union over i of the boxes with |z_i| <= r and every other
+    # |z_j| <= r / sqrt(2); a ball of radius r_j lies in the cover of any radius >= r_j
+    radii_c = np.unique(np.concatenate([s_grid, smax * np.arange(1, COVER_STEPS + 1)
+                                        / COVER_STEPS]))
+    cover = _cover_norms(G, b.time_blocks(), radii_c, all_time)
+    for j, r in enumerate(radii):
+        k = int(np.searchsorted(radii_c, r))  # the first cover radius >= r
+        ck = cover[k] if k < len(radii_c) else None
+        if ck is not None:
+            d = L1[j]
+            L1[j] = ck if d is None else np.minimum(d, ck)
+    second = None
+    if is_smooth(G):
+        radii2 = np.unique(np.concatenate([s_grid, smax * np.arange(
+            1, RADIAL_STEPS_SECOND + 1) / RADIAL_STEPS_SECOND]))
+        second = _second_order(b, z, Jh, radii2, all_time)
+    out: list[float | None] = []
+    for s in s_grid:
+        w1, _, n = _radial_weights(radii, float(s))
+        if any(v is None for v in L1[:n]):
+            first = None
+        else:
+            first = _up(np.einsum("j,jp->p", w1, np.array(L1[:n])))
+        best = first
+        if second is not None:
+            a0, lam2 = second
+            _, w2, n2 = _radial_weights(radii2, float(s))
+            if all(v is not None for v in lam2[:n2]):
+                so = _up(a0 + _up(float(s) * np.einsum("j,jp->p", w2, np.array(lam2[:n2]))))
+                best = so if best is None else np.minimum(best, so)
+        out.append(None if best is None or not np.all(np.isfinite(best))
+                   else float(np.max(best)) * (1 + 1e-10))
+    how = ("||h(z)|| / ||z|| (h = S_dot + e2, h(0) = 0) by the mean value theorem along the "
+           "segment from 0 to z, sum_j (tau_j - tau_(j-1)) sup ||dh/dz||_2 over the balls of "
+           f"radius tau_j s ({RADIAL_STEPS} radial steps up to R_op), dh/dz enclosed over "
+           "[-r, r]^18 and over a cover of the ball by 18 boxes (one |z_i| <= r, the others "
+           f"<= r / sqrt 2), {TIME_PIECES} pieces of the time block, the parameter box whole; "
+           "||A||_2 <= min(||M||_2, ||A_mid||_2 + ||A_rad||_2) for |A| <= M, |A - A_mid| <= "
+           "A_rad")
+    if second is not None:
+        how += ("; per piece the smaller of that and the second-order form ||dh/dz(0)||_2 + "
+                "s sum_j int (1 - tau) dtau lambda(tau_j s), lambda bounding the second "
+                "derivative of h block by block (e1, e2, r; h is linear in r) and row by row")
+    return out, how
+
+
+#: Radii at which the ball is also covered by the 18 boxes of :func:`_cover_norms`.
+COVER_STEPS = 12
+
+
+def _cover_norms(G, time_blocks, radii, all_time: bool = False) -> list[np.ndarray | None]:
+    """Per radius r and time piece, a certified sup of ||dh/dz||_2 over the ball of radius r
+    through the cover of the ball by 18 boxes: the i-th has |z_i| <= r and |z_j| <= r /
+    sqrt(2) for j != i (two coordinates above r / sqrt(2) would put z outside the ball).
+    The largest of the 18 bounds; None where one is not finite."""
+    sets = []
+    for r in radii:
+        for i in range(18):
+            hi = np.full(18, float(r) / math.sqrt(2.0) * (1 + 1e-12))
+            hi[i] = float(r) * (1 + 1e-12)
+            sets.append([*time_blocks, Block.interval("z", -hi, hi)])
+    enc = _piecewise_matrix_norms(G, sets, [(6, 18, None)], all_time=all_time)
+    out: list[np.ndarray | None] = []
+    for j in range(len(radii)):
+        part = enc[18 * j:18 * (j + 1)]
+        out.append(None if any(e is None for e in part)
+                   else np.max([cast(list, e)[0] for e in part], axis=0))
+    return out
+
+
+def _second_order(b, z, Jh, radii, all_time: bool = False
+                  ) -> tuple[np.ndarray, list[np.ndarray | None]] | None:
+    """Per time piece, sup ||dh/dz(0)||_2 and, per radius, lambda(r) (see
+    :func:`_h_ratio_bounds`); None when h is not linear in r or the second derivative's graph
+    is over :data:`CENTRED_MAX_INSTRUCTIONS`."""
+    w = z[0:12]
+    if ca.depends_on(ca.vec(ca.jacobian(ca.vec(Jh), z[12:18])), z[12:18]):
+        return None  # h not linear in r: the blocks below would miss d2h/dr dr
+    # d2h/dz_k dw_l for every column k of dh/dz: row i + 6 k, column l (h is linear in r,
+    # so d2h/dr dr = 0 and the derivatives along w hold every second derivative)
+    GH = b.fn("d2h_dz_dw", [z], ca.vec(ca.jacobian(ca.vec(Jh), w)))
+    if GH.n_instructions() > CENTRED_MAX_INSTRUCTIONS:
+        return None
+    G = b.fn("dh_dz", [z], ca.vec(Jh))
+    sub = 4  # A0 is cheap: enclosed over 4 sub-pieces of each piece
+    zero = [[*b.time_blocks(), Block.fixed("z", np.zeros(18))]]
+    a0 = _piecewise_matrix_norms(G, zero, [(6, 18, None)], pieces=TIME_PIECES * sub,
+                                 all_time=all_time)[0]
+    if a0 is None:
+        return None
+    a0_piece = a0[0].reshape(TIME_PIECES, sub).max(axis=1)
+    # (1) block by block: (a, b) with a the block of the column k of dh/dz and b the block
+    # of w_l; (r, e1), (r, e2) stand for both orders (d2h is symmetric)
+    pairs = [(0, 0), (0, 1), (1, 0), (1, 1), (2, 0), (2, 1)]
+    specs = []
+    for a, bb in pairs:
+        rows = [i + 6 * k + 108 * l for l in range(*_Z_BLOCKS[bb].indices(18))
+                for k in range(*_Z_BLOCKS[a].indices(18)) for i in range(6)]
+        specs.append((6, 36, np.asarray(rows)))
+    # (2) row by row: the Hessian of h_i (18 x 18, d2h/dr dr = 0)
+    for i in range(6):
+        rows = [i + 6 * k + 108 * l if l < 12 else
+                (i + 6 * l + 108 * k if k < 12 else -1)
+                for l in range(18) for k in range(18)]
+        specs.append((18, 18, np.asarray(rows)))
+    balls = [[*b.time_blocks(), Block.ball("z", 18, float(r) * (1 + 1e-12))] for r in radii]
+    blocks = _piecewise_matrix_norms(GH, balls, specs, all_time=all_time)
+    lams: list[np.ndarray | None] = []
+    for cb in blocks:
+        if cb is None:
+            lams.append(None)
+            continue
+        c = {p: cb[j] for j, p in enumerate(pairs)}  # each (pieces,)
+        off = _up(0.5 * (c[0, 1] + c[1, 0]))
+        nil = np.zeros(TIME_PIECES)
+        C = np.stack([np.stack([c[0, 0], off, c[2, 0]], axis=-1),
+                      np.stack([off, c[1, 1], c[2, 1]], axis=-1),
+                      np.stack([c[2, 0], c[2, 1], nil], axis=-1)], axis=-2)
+        # a nonnegative symmetric matrix: lambda_max = ||C||_2 (rounded up); the row bound
+        # has 12 roundings (squares, sums, sqrt) of at most eps / 2 each: a relative 1e-12
+        # covers them
+        sq = np.sum([cb[j] ** 2 for j in range(len(pairs), len(specs))], axis=0)
+        rowwise = np.sqrt(sq) * (1 + 1e-12)
+        lams.append(np.minimum(_norm_up(C), rowwise))
+    return a0_piece, lams
+
+
+def _up(x):
+    """x rounded up after one floating-point operation (a relative 4 eps suffices)."""
+    return np.asarray(x) * (1 + 4 * np.finfo(float).eps)
+
+
+def _norm_up(A: np.ndarray):
+    """||A||_2 of a float matrix (or of each of a stack, the last two axes), rounded up:
+    numpy's SVD is backward stable with a relative error of a few n eps; a relative 1e-10
+    covers it."""
+    return np.linalg.norm(A, 2, axis=(-2, -1)) * (1 + 1e-10) + 1e-300
+
+
+def _interval_matrix_norm(lo: np.ndarray, hi: np.ndarray):
+    """A certified upper bound of sup ||A||_2 over lo <= A <= hi (entrywise, finite ends; a
+    stack of matrices along the leading axes gives one bound each): the smaller of ||M||_2
+    with M = max(|lo|, |hi|) (|A| <= M, and the spectral norm is monotone on nonnegative
+    matrices) and ||A_mid||_2 + ||A_rad||_2 with A_mid any float matrix and A_rad >=
+    |A - A_mid| entrywise (rounded up)."""
+    mag = np.maximum(np.abs(lo), np.abs(hi))
+    best = _norm_up(mag)
+    mid = 0.5 * lo + 0.5 * hi
+    ok = np.all(np.isfinite(mid), axis=(-2, -1))
+    mid = np.where(np.isfinite(mid), mid, 0.0)
+    rad = np.nextafter(np.maximum(hi - mid, mid - lo), np.inf)
+    rad = np.where(np.isfinite(rad), rad, 0.0)
+    centred = _up(_norm_up(mid) + _norm_up(rad))
+    out = np.where(ok, np.minimum(best, centred), best)
+    return float(out) if out.ndim == 0 else out
+
+
+def _piecewise_matrix_norms(F, block_sets, specs, pieces: int = TIME_PIECES,
+                            all_time: bool = False) -> list[list[np.ndarray] | None]:
+    """Certified sups of ||A||_2 per piece, for each set of blocks in ``block_sets`` (the
+    same structure, other boxes) and each matrix of ``specs``, in one vectorised interval
+    evaluation of F.
+
+    Each set's box is cut into ``pieces`` sub-boxes that split the first coordinate of the
+    first block (time) evenly and cover it. A spec ``(m, n, rows)`` is the m x n matrix
+    whose column-major entries are the entries ``rows`` of F's dense output (all of them
+    when None; -1 for an entry that is zero); its norm on a piece is bounded by
+    :func:`_interval_matrix_norm`. Returns, per set, one array of ``pieces`` bounds per
+    spec, or None for a set whose enclosure is not finite; all None when interval
+    arithmetic does not support the function.
+
+    ``all_time``: the first block (time) is replaced by the angles its sinusoids lift to
+    (:func:`~auvsym.verify.bounds.lift_blocks`), so that the bounds hold for every t >= 0,
+    and the pieces split the first angle; all None when F does not lift (t left outside
+    sinusoids), never a silent [0, T].
+    """
+    from auvsym.verify.interval import IntervalFunction
+
+    if all_time:
+        lifted, first, _split, domain, _factor = lift_blocks(F, block_sets[0])
+        if domain != lift.ALL_TIME:
+            return [None] * len(block_sets)
+        if first and first[0].name == "angles":
+            F = lifted
+            block_sets = [[first[0], *bs[1:]] for bs in block_sets]
+
+    Ls, Hs = [], []
+    for blocks in block_sets:
+        boxes = [bl.box() for bl in blocks]
+        lo = np.concatenate([bx[0] for bx in boxes])
+        hi = np.concatenate([bx[1] for bx in boxes])
+        L = np.repeat(lo[:, None], pieces, axis=1)
+        H = np.repeat(hi[:, None], pieces, axis=1)
+        edges = np.linspace(lo[0], hi[0], pieces + 1)
+        edges[0], edges[-1] = lo[0], hi[0]
+        L[0], H[0] = edges[:-1], edges[1:]
+        Ls.append(L)
+        Hs.append(H)
+    x = ca.SX.sym("x", Ls[0].shape[0])
+    args, j = [], 0
+    for bl in block_sets[0]:
+        args.append(x[j : j + bl.size])
+        j += bl.size
+    G = ca.Function("G", [x], [F(*args)])
+    try:
+        olo, ohi = IntervalFunction(G).evaluate([np.hstack(Ls)], [np.hstack(Hs)])
+    except (NotImplementedError, ValueError):
+        return [None] * len(block_sets)
+    nz = np.asarray(G.sparsity_out(0).row(), dtype=int)  # structural nonzeros of the output
+    size = G.size1_out(0) * G.size2_out(0)
+    out: list[list[np.ndarray] | None] = []
+    for k in range(len(block_sets)):
+        plo = olo[0][:, k * pieces:(k + 1) * pieces]
+        phi = ohi[0][:, k * pieces:(k + 1) * pieces]
+        if not (np.all(np.isfinite(plo)) and np.all(np.isfinite(phi))):
+            out.append(None)
+            continue
+        flo, fhi = np.zeros((size, pieces)), np.zeros((size, pieces))
+        flo[nz], fhi[nz] = plo, phi
+        per_spec = []
+        for m, n, rows in specs:
+            if rows is None:
+                slo, shi = flo, fhi
+            else:  # a row -1 is a structural zero
+                slo = np.where((rows >= 0)[:, None], flo[np.maximum(rows, 0)], 0.0)
+                shi = np.where((rows >= 0)[:, None], fhi[np.maximum(rows, 0)], 0.0)
+            # (m n, pieces) -> (pieces, m, n), column-major within each matrix
+            per_spec.append(_interval_matrix_norm(
+                slo.T.reshape((pieces, n, m)).transpose(0, 2, 1),
+                shi.T.reshape((pieces, n, m)).transpose(0, 2, 1)))
+        out.append(per_spec)
+    return out
+
+
+#: Above this size of the second derivative's SX graph the second-order form of rho is not
+#: tried.
+CENTRED_MAX_INSTRUCTIONS = 120_000
+
+
+def rho_curve(ctx: BoundContext, _shared: None, est: RhoEstimate) -> Curve:
+    """rho(s) certified on the estimate's grid: over the trajectory set the largest of the
+    trajectories' bounds, L(s) + c_u, made nondecreasing; no bound (None) when one
+    trajectory has none or certification was not asked for."""
+    if not ctx.settings.certify:
+        return Curve("rho", est.s, est.values, None, dominant=est.dominant,
+                     note=f"{RHO_NOTE}; bound not requested (--no-certify)",
+                     t_domain=_set_horizon(ctx.problem))
+    parts = [_rho_parts(ctx, traj, est.s) for traj in ctx.problem.trajectories]
+    per_traj = []
+    missing = []
+    for pt in parts:
+        if pt.update_law is None or any(v is None or not math.isfinite(v)
+                                        for v in pt.lipschitz):
+            missing.append(pt.trajectory)
+            continue
+        per_traj.append(np.asarray(pt.lipschitz, float) + pt.update_law)
+    note = RHO_NOTE
+    if missing:
+        note += ("; not certified: interval arithmetic gave no finite bound on trajectory " +
+                 ", ".join(f"`{m}`" for m in missing))
+        return Curve("rho", est.s, est.values, None, dominant=est.dominant, note=note,
+                     t_domain=_set_horizon(ctx.problem))
+    bound = np.maximum.accumulate(np.maximum.reduce(per_traj))
+    # the estimate is attained: a bound below it would be a bug of the first order
+    if np.any(est.values > bound * (1 + 1e-9)):
+        raise RuntimeError(f"rho: certified bound {bound} below the attained estimate "
+                           f"{est.values} (a bug: please report it)")
+    lip = max(max(cast(float, v) for v in pt.lipschitz) for pt in parts)
+    cu = max(cast(float, pt.update_law) for pt in parts)
+    ratio = bound / np.maximum(est.values, 1e-300)
+    note += (f"; bound: {parts[0].how}; at s = R_op: L = {lip:.4g} (the bound of "
+             f"||h(z)|| / ||z||), c_u = {cu:.4g}; certified / estimate per s: " +
+             ", ".join(f"x{r:.3g}" for r in ratio))
+    return Curve("rho", est.s, est.values, bound, dominant=est.dominant, note=note,
+                 t_domain=joint_domain([pt.t_domain for pt in parts]))
+
+
+def report_rho(ctx: BoundContext, _shared: None, figures: dict) -> dict:
+    return {"rho_dominant": figures["rho"].dominant}
+
+
+def through_s_dot(problem) -> bool:
+    """rho depends on the gains through S_dot, whatever the problem."""
+    return True
