@@ -153,7 +153,7 @@ def terminal(d: dict, registry: Registry | None = None) -> str:
     for spec, c in _entries(d, registry.curves()):
         name = spec.report_label
         parts.append("")
-        parts.append(f"{name}(s) ({c['method']}, t {c.get('t_domain') or '?'}): " + ", ".join(
+        parts.append(f"{name}(s) ({c['method']}; {c.get('t_domain') or '?'}): " + ", ".join(
             f"{name}({_g(s)}) = {_g(v)}" for s, v in zip(c["s"], c["value"], strict=True)))
         if c.get("bound") is not None and c["method"] == "bound":
             parts.append("  estimate (a lower bound) / gap: " + ", ".join(

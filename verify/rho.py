@@ -26,7 +26,6 @@ from auvsym.verify.bounds import (
     _set_horizon,
     _weight_blocks,
     _z_syms,
-    estimate_window,
     joint_domain,
     lift_blocks,
 )
@@ -87,9 +86,8 @@ def estimate_rho(ctx: BoundContext, _shared: None) -> RhoEstimate:
         Nt = es.N_tilde_function(z[0:6], z[6:12], z[12:18], Wm, Vm, b.jet, g)
         ratio = Nt / ca.sqrt(ca.sumsqr(z) + 1e-300)
         F = b.fn("rho", [z, W, V, g], ratio)
-        # past the horizon too where the figure holds for every t >= 0 (estimate_window)
-        blocks = estimate_window(F, [*b.time_blocks(), Block.ball("z", 18, R),
-                                     *_weight_blocks(problem), _gains_block(ctx)])
+        blocks = [*b.time_blocks(), Block.ball("z", 18, R), *_weight_blocks(problem),
+                  _gains_block(ctx)]
         n = settings.samples
         # the map and the local objective (the same for every ball radius) side by side
         ctx.evaluator.prepare([(F, chunk_for(n))],
