@@ -1,16 +1,24 @@
 """`auvsym check-gains` end to end: JSON schema, exit codes, suggested gains that hold."""
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
-from conftest import PAPER_CONFIG
+from auvsym.verify.conditions import REPORTED_ONLY
+from conftest import PAPER_CONFIG, ROOT
 from test_bounds import toy_config
 
 FIGS = ("zeta1", "zeta2", "zeta3", "zeta4", "zeta5")
-IDS = {"35a", "35b", "35c", "35c_printed", "35d"}
+IDS = {"35a", "35b", "35c", "35c_printed", "35d_V0", "35d_set_S"}
+#: check-gains on examples/fischer2011.yaml before the V(0) test was added (commit 1814120,
+#: the then "35d"): ||y(0)||, s_req = ||y(0)|| sqrt(2 max(m_high/2, 1) / min(1, m_low)), and
+#: m_high; the set-S test must still give these
+PAPER_Y0_NORM = 8.436932759995326
+PAPER_S_REQ_SET_S = 1892.3861880475138
+PAPER_M_HIGH = 50309.541964823395
 
 
 def _check_schema(d):
@@ -28,6 +36,8 @@ def _check_schema(d):
     assert {c["id"] for c in d["conditions"]} == IDS
     for c in d["conditions"]:
         assert isinstance(c["holds"], bool) and "lhs" in c and "rhs" in c
+        assert c["decides"] is (c["id"] not in REPORTED_ONLY)
+        assert (c["region"] is not None) is c["id"].startswith("35d")
     assert isinstance(d["assumptions"], list) and d["assumptions"]
 
 
@@ -62,11 +72,27 @@ def test_paper_config_quick(run_cli, tmp_path):
     text = m.read_text()
     assert "# check-gains report" in text and "35c" in text
     assert "verdict" in res.stdout
+    # (35d): the paper's set-S test unchanged (the values before the V(0) test was added),
+    # the V(0) test beside it, both failing since lambda1 <= 0 (R = 0)
+    sS, sV = c["35d_set_S"], c["35d_V0"]
+    assert sS["lhs"] == sV["lhs"] == 4000 and sS["rhs"] == sV["rhs"] == "inf"
+    assert not sS["holds"] and not sV["holds"] and sS["certain"] and sV["certain"]
+    assert d["y0"]["y0_norm"] == pytest.approx(PAPER_Y0_NORM, rel=1e-12)
+    assert d["choices"]["s_required_set_S"] == pytest.approx(PAPER_S_REQ_SET_S, rel=1e-12)
+    assert sS["region"]["s_required"] == pytest.approx(PAPER_S_REQ_SET_S, rel=1e-12)
+    assert sS["region"]["value"] == pytest.approx(PAPER_M_HIGH / 2 * PAPER_Y0_NORM**2,
+                                                  rel=1e-9)
+    assert sS["region"]["lambda_U1_R2"] == sV["region"]["lambda_U1_R2"] == 0.0
+    assert sV["region"]["value"] < sS["region"]["value"]  # V <= U2
+    assert d["choices"]["s_required"] == pytest.approx(
+        math.sqrt(sV["region"]["value"] / 0.5), rel=1e-12)  # lambda_U1 = min(1, m_low)/2
+    for t in (res.stdout, text):
+        assert "35d_V0" in t and "35d_set_S" in t and "V(y(0), 0)" in t and "U2(y(0))" in t
     # (35d) cannot be met inside the admissible region, whatever the gains
     s = d["suggested"]
     assert s["k_s"] is None and s["region_admits_35d"] is False
     assert s["R_op_limit"] == pytest.approx(np.arccos(1e-3))  # the helix keeps theta_d = 0
-    assert s["s_required_lower_bound"] > 1e6 * s["R_op_limit"]
+    assert s["s_required_lower_bound"] > 1e3 * s["R_op_limit"]
     assert s["k_s_note"].startswith("(35d) cannot be met inside the admissible region")
     line = next(ln for ln in res.stdout.splitlines() if ln.startswith("  k_s: "))
     assert "cannot be met inside the admissible region" in line
@@ -123,7 +149,7 @@ def test_suggested_gains_hold(run_cli, write_config, tmp_path):
     d2 = json.loads(j2.read_text())
     assert res2.returncode == 0, (res2.stdout, d2["conditions"])
     assert d2["verdict"] == "holds"
-    assert all(c["holds"] for c in d2["conditions"] if c["id"] != "35c_printed")
+    assert all(c["holds"] for c in d2["conditions"] if c["id"] not in REPORTED_ONLY)
 
 
 def test_write_config_to_a_directory_is_refused_before_the_check(run_cli, tmp_path):
@@ -153,3 +179,90 @@ def test_region_reaching_the_singularity_is_refused(run_cli, paper_config_dict, 
     assert res.returncode == 2, res.stderr
     assert "region.R_op" in res.stderr and "singularity" in res.stderr
     assert "Traceback" not in res.stderr
+
+
+# ---------------------------------------------------------------------- (35d): V(0) by hand
+def _J1(phi, th, psi):
+    c, s = np.cos, np.sin
+    Rx = np.array([[1, 0, 0], [0, c(phi), -s(phi)], [0, s(phi), c(phi)]])
+    Ry = np.array([[c(th), 0, s(th)], [0, 1, 0], [-s(th), 0, c(th)]])
+    Rz = np.array([[c(psi), -s(psi), 0], [s(psi), c(psi), 0], [0, 0, 1]])
+    return Rz @ Ry @ Rx
+
+
+def _J_inv(eta):
+    """J(eta)^-1 = blkdiag(J1^T, J2^-1) in closed form (docs/derivation.md section 1)."""
+    phi, th, psi = eta[3:]
+    c, s = np.cos, np.sin
+    out = np.zeros((6, 6))
+    out[:3, :3] = _J1(phi, th, psi).T
+    out[3:, 3:] = [[1, 0, -s(th)], [0, c(phi), s(phi) * c(th)], [0, -s(phi), c(phi) * c(th)]]
+    return out
+
+
+@pytest.mark.parametrize("nu0", [None, [0.05, -0.02, 0.01, 0.0, 0.0, 0.0]],
+                         ids=["as_configured", "moving_start"])
+def test_35d_V0_against_the_closed_form_on_the_linear_vehicle(run_cli, write_config, tmp_path,
+                                                              nu0):
+    """examples/linear_hold.yaml (M = 2 I, D = 3 I, no disturbance, W_hat(0) = V_hat(0) = 0):
+    V(y(0), 0) = e1^T e1 / 2 + e2^T e2 / 2 + r^T M r / 2 + P(0) + Q(0) by hand, against the
+    value check-gains reports for 35d_V0, and the set-S test's U2(y(0)) beside it.
+
+    With zero angular velocity at t = 0 the attitude does not move, so J^-1_dot(0) = 0;
+    tau(0) = f_d_hat(0) + mu(0) = 0, so M nu_dot(0) = -D nu(0); e1_dot(0) = eta_d_dot(0) -
+    J(eta(0)) nu(0); e2_dot(0) = J^-1 (k1 e1_dot + eta_d_ddot) - nu_dot(0); r = e2_dot +
+    alpha e2. N(0) = N_d(0) = f_d_dot(0) = M eta_d^(3)(0) + D eta_d_ddot(0) (J(eta_d) = I: the
+    trajectory is a surge), N_B(0) = 0 (W_hat(0) = 0)."""
+    cfg = yaml.safe_load((ROOT / "examples" / "linear_hold.yaml").read_text())
+    vpath = ROOT / "examples" / cfg["vehicle"]
+    cfg["vehicle"] = str(vpath)
+    if nu0 is not None:
+        cfg["initial_state"]["nu"] = nu0
+    veh = yaml.safe_load(vpath.read_text())
+    M, D = np.array(veh["M"], float), np.array(veh["D"], float)
+    g, net = cfg["gains"], cfg["network"]
+    k1, alpha, beta = float(g["k1"]), float(g["alpha"]), float(g["beta"])
+    assert net["W_hat0"] == {"kind": "zeros"} and net["V_hat0"] == {"kind": "zeros"}
+    assert cfg["disturbance"] == {"model": "none"}
+    eta0 = np.array(cfg["initial_state"]["eta"], float)
+    nu = np.array(cfg["initial_state"].get("nu", [0.0] * 6), float)
+    assert np.all(nu[3:] == 0)  # no angular velocity: J^-1_dot(0) = 0
+    # eta_d = [0.1 (1 - cos(t/4))^2, 0, ...]: every derivative up to the third is 0 at t = 0
+    jet = np.zeros((6, 4))
+    e1 = jet[:, 0] - eta0
+    Ji = _J_inv(eta0)
+    e2 = Ji @ (k1 * e1 + jet[:, 1]) - nu
+    e1_dot = jet[:, 1] - np.concatenate([_J1(*eta0[3:]) @ nu[:3], np.zeros(3)])
+    nu_dot = np.linalg.solve(M, -D @ nu)
+    r = Ji @ (k1 * e1_dot + jet[:, 2]) - nu_dot + alpha * e2
+    P0 = beta * np.abs(e2).sum() - e2 @ (M @ jet[:, 3] + D @ jet[:, 2])
+    Q0 = alpha / 2 * (net["W_B"] / net["Gamma1"] + net["V_B"] / net["Gamma2"])
+    V0 = e1 @ e1 / 2 + e2 @ e2 / 2 + r @ M @ r / 2 + max(P0, 0.0) + Q0
+    U2 = max(2.0 / 2, 1.0) * (e1 @ e1 + e2 @ e2 + r @ r + max(P0, 0.0) + Q0)
+
+    j = tmp_path / "r.json"
+    res = run_cli("check-gains", write_config(cfg), "--json", j, "--samples", "300",
+                  "--multistart", "1", "--no-certify")
+    assert res.returncode in (0, 1), res.stderr
+    d = json.loads(j.read_text())
+    c = {c["id"]: c for c in d["conditions"]}
+    roa = d["choices"]["region_of_attraction_radius"]
+    for cid, value in (("35d_V0", V0), ("35d_set_S", U2)):
+        reg = c[cid]["region"]
+        assert reg["value"] == pytest.approx(value, rel=1e-9), cid
+        assert reg["lambda_U1"] == 0.5  # min(1, m_low) / 2 with m_low = 2
+        assert reg["R"] == roa and reg["lambda_U1_R2"] == pytest.approx(0.5 * roa**2, rel=1e-12)
+        assert reg["margin"] == pytest.approx(0.5 * roa**2 - value, rel=1e-9, abs=1e-15)
+        assert reg["s_required"] == pytest.approx(math.sqrt(value / 0.5), rel=1e-9)
+        assert reg["k_s_needed"] == c[cid]["rhs"] and reg["holds"] == c[cid]["holds"]
+        # the k_s form and the region form agree: k_s > need puts s_req inside R
+        if c[cid]["holds"]:
+            assert reg["s_required"] <= roa
+    assert d["y0"]["V0"] == pytest.approx(V0, rel=1e-9)
+    assert d["choices"]["s_required"] == c["35d_V0"]["region"]["s_required"]
+    assert d["choices"]["s_required_set_S"] == c["35d_set_S"]["region"]["s_required"]
+    assert V0 < U2  # the V(0) test is the tighter one (here m_high = 2 weighs r alone)
+    # the smallest k_s per test: the V(0) one needs no more than the set-S one
+    need_V, need_S = c["35d_V0"]["rhs"], c["35d_set_S"]["rhs"]
+    assert need_V == "inf" or need_S == "inf" or need_V <= need_S
+    assert c["35d_V0"]["decides"] and not c["35d_set_S"]["decides"]

@@ -7,9 +7,10 @@ A z with (scalar k1, alpha; J = I at zero attitude)
 
     A = [k1^2 (k1 M - D),  -k1^2 M + k1 D - alpha ((k1 + alpha) M - D) + I,  (k1 + alpha) M - D]
 
-(derivation in docs/theorem-in-practice.md), so rho(s) -> ||A||_2 as s -> 0. The lower bound
-of the design search is ||e1(0)|| sqrt(2 max(m_high/2, 1) / min(1, m_low)) when eta_d_dot(0) =
-0 and nu(0) = 0 (k1 = 0 makes e2(0) = 0).
+(derivation in docs/theorem-in-practice.md), so rho(s) -> ||A||_2 as s -> 0. The design
+search decides (35d) on s_req = sqrt(V(y(0), 0) / lambda_U1), lambda_U1 = min(1, m_low) / 2;
+its lower bound is ||e1(0)|| / sqrt(2 lambda_U1) when eta_d_dot(0) = 0 and nu(0) = 0 (k1 = 0
+makes e2(0) = 0 and r(0) = 0).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import numpy as np
 import pytest
 import yaml
 from auvsym.verify.bounds import BoundSettings
+from auvsym.verify.conditions import REPORTED_ONLY
 from auvsym.verify.registry import estimate_bounds
 
 import auvsym
@@ -105,18 +107,23 @@ def test_rho_bound_lies_above_the_attained_ratio_on_a_moving_trajectory():
 
 
 def factor_toy() -> float:
-    return math.sqrt(2 * max(M_TOY / 2, 1.0) / min(1.0, M_TOY))
+    """s_req >= ||e1(0)|| times this: 1 / sqrt(2 lambda_U1), lambda_U1 = min(1, m_low) / 2."""
+    return 1.0 / math.sqrt(min(1.0, M_TOY))
 
 
 def test_design_proves_infeasibility_with_the_closed_form_lower_bound(tmp_path):
-    eta0 = [1.2, 1.6, 0, 0, 0, 0]  # ||e1(0)|| = 2; factor = sqrt(2) for M = 2 I
+    eta0 = [1.2, 1.6, 0, 0, 0, 0]  # ||e1(0)|| = 2; factor = 1 for M = 2 I
     cfg = write(tmp_path, hold_config(eta0))
     out = tmp_path / "d.json"
     code = cli_main(["design", str(cfg), "--write-config", str(tmp_path / "w.yaml"),
                      "--json", str(out), "--quiet"])
     d = json.loads(out.read_text())
     assert code == 1 and d["feasible"] is False and d["exhaustive"] is True
-    assert d["blocking"] == "35d"
+    assert d["blocking"] == "35d_V0"
+    assert d["lambda_U1"] == 0.5
+    piece = d["searched"]["lower_bound_pieces"][0]
+    assert piece["e2_least_norm"] == pytest.approx(0.0, abs=1e-12)
+    assert piece["rMr_least"] == pytest.approx(0.0, abs=1e-12)
     assert d["lower_bound"] == pytest.approx(2.0 * factor_toy(), rel=1e-12)
     assert d["limit"] == pytest.approx(math.acos(1e-3), rel=1e-9)  # theta_d = 0
     assert 2.0 * factor_toy() >= d["limit"]
@@ -148,9 +155,12 @@ def test_design_finds_a_config_that_check_gains_certifies(tmp_path):
 
 
 def test_design_on_the_paper_config_is_blocked_by_the_initial_velocity_error(tmp_path):
-    """The paper starts on the trajectory's position (e1(0) = 0), level, at rest: e2(0) =
-    J(0)^-1 eta_d_dot(0) = eta_d_dot(0) whatever k1, so s_req >= ||eta_d_dot(0)|| times the
-    factor, computed here from M's eigenvalues and the trajectory's own derivative."""
+    """The paper starts on the trajectory's position (e1(0) = 0), level, at rest, with
+    W_hat(0) = 0 and no disturbance at rest: e2(0) = J(0)^-1 eta_d_dot(0) = eta_d_dot(0) = u
+    whatever k1, and r(0) = e2_dot(0) + alpha e2(0) = p + (k1 + alpha) u with p =
+    eta_d_ddot(0) - nu_dot(0), M nu_dot(0) = -n(0, eta(0)) (tau(0) = 0). So V(y(0), 0) >=
+    ||u||^2 / 2 + min_{c >= 0} (p + c u)^T M (p + c u) / 2, in closed form here (c* = max(0,
+    -p^T M u / u^T M u)), and s_req = sqrt(V(y(0), 0) / lambda_U1) is above the pitch limit."""
     cfg = ROOT / "examples" / "fischer2011.yaml"
     out = tmp_path / "d.json"
     code = cli_main(["design", str(cfg), "--write-config", str(tmp_path / "w.yaml"),
@@ -158,7 +168,7 @@ def test_design_on_the_paper_config_is_blocked_by_the_initial_velocity_error(tmp
     d = json.loads(out.read_text())
     problem = auvsym.build_problem(cfg)
     ev = np.linalg.eigvalsh(problem.vehicle.M)
-    factor = math.sqrt(2 * max(ev.max() / 2, 1) / min(1, ev.min()))
+    lam_U1 = min(1, ev.min()) / 2
     traj = problem.trajectories[0]
     h = 1e-6
     pos = [np.asarray(traj.jet_function(t, traj.nominal_vector))[:, 0] for t in (h, 2 * h)]
@@ -167,10 +177,22 @@ def test_design_on_the_paper_config_is_blocked_by_the_initial_velocity_error(tmp
     eta_d0 = np.asarray(traj.jet_function(0.0, traj.nominal_vector))[:, 0]
     # on the trajectory's position, zero attitude (J(eta(0)) = I), at rest
     assert np.allclose(problem.eta0, eta_d0) and np.allclose(problem.eta0[3:], 0)
-    assert np.allclose(problem.nu0, 0)
-    assert code == 1 and d["exhaustive"] is True and d["blocking"] == "35d"
-    assert d["lower_bound"] == pytest.approx(factor * np.linalg.norm(eta_d_dot0), rel=1e-6)
+    assert np.allclose(problem.nu0, 0) and np.all(problem.W_hat0 == 0)
+    # (46): eta_d = [2 sin(t/10), 2 cos(t/10), t/20, 0, 0, -t/10]
+    assert eta_d_dot0 == pytest.approx([0.2, 0, 0.05, 0, 0, -0.1], abs=1e-8)
+    u = np.array([0.2, 0, 0.05, 0, 0, -0.1])
+    eta_d_ddot0 = np.array([0, -0.02, 0, 0, 0, 0])
+    M = np.asarray(problem.vehicle.M, float)
+    p = eta_d_ddot0 - np.linalg.solve(M, -np.asarray(problem.vehicle.n(np.zeros(6),
+                                                                        problem.eta0)).ravel())
+    c = max(0.0, -(p @ M @ u) / (u @ M @ u))
+    rMr = (p + c * u) @ M @ (p + c * u)
+    V_low = u @ u / 2 + rMr / 2
+    assert code == 1 and d["exhaustive"] is True and d["blocking"] == "35d_V0"
+    assert d["lower_bound"] == pytest.approx(math.sqrt(V_low / lam_U1), rel=1e-6)
     assert d["lower_bound"] > d["limit"]
+    # ||e2(0)|| alone no longer blocks it (the paper's set S did, through max(m_high/2, 1))
+    assert np.linalg.norm(u) / math.sqrt(2 * lam_U1) < d["limit"]
 
 
 def test_the_shipped_certified_example_holds_with_certainty(tmp_path):
@@ -181,7 +203,8 @@ def test_the_shipped_certified_example_holds_with_certainty(tmp_path):
     assert cli_main(["check-gains", str(cfg), "--json", str(js), "--quiet"]) == 0
     d = json.loads(js.read_text())
     assert d["verdict"] == "holds" and d["certain"] is True
-    assert all(c["holds"] and c["certain"] for c in d["conditions"] if c["id"] != "35c_printed")
+    assert all(c["holds"] and c["certain"] for c in d["conditions"]
+               if c["id"] not in REPORTED_ONLY)
     assert d["bounds"]["rho"]["method"] == "bound"
     assert d["choices"]["s_required"] < d["choices"]["region_of_attraction_radius"]
 
@@ -196,3 +219,28 @@ def test_design_usage_errors_exit_2_naming_the_argument(tmp_path, capsys, argv, 
     code = cli_main(["design", str(cfg), "--write-config", str(tmp_path / "w.yaml"), *argv])
     err = capsys.readouterr().err
     assert code == 2 and key in err and "Traceback" not in err
+
+
+def test_the_lower_bound_of_V0_lies_below_V0_at_sampled_gains():
+    """The design's lower bound of V(y(0), 0) (||e2(0)|| and r(0)^T M r(0) each at their least
+    over the gains) against V(y(0), 0) as check-gains computes it at sampled scalar k1, alpha,
+    beta, on the paper's config (r(0) far from 0: the bound rests on it there) and on a
+    moving, rotated start of the linear vehicle."""
+    from auvsym.verify.conditions import initial_y
+    from auvsym.verify.design import s_required_lower_bound
+
+    moving = hold_config([0.02, 0.01, 0, 0.1, -0.05, 0.02])
+    moving["initial_state"]["nu"] = [0.05, -0.02, 0.01, 0.01, 0.0, -0.02]
+    for cfg in (ROOT / "examples" / "fischer2011.yaml", moving):
+        problem = auvsym.build_problem(cfg)
+        _, rows = s_required_lower_bound(problem)
+        row = rows[0]
+        M = np.asarray(problem.vehicle.M, float)
+        for k1 in (0.0, 0.3, 1.0, 4.0):
+            for alpha in (0.05, 1.0, 10.0):
+                pb = problem.with_gains(k1=np.full(6, k1), alpha=np.full(6, alpha))
+                ie = pb.initial_errors(0)
+                assert ie["r"] @ M @ ie["r"] >= row["rMr_least"] * (1 - 1e-9)
+                assert np.linalg.norm(ie["e2"]) >= row["e2_least_norm"] * (1 - 1e-9)
+                y = initial_y(pb, None, 0.5, alpha, 0)
+                assert y["V0"] >= row["V0_lower_bound"] * (1 - 1e-9), (k1, alpha)

@@ -112,7 +112,9 @@ def test_roa_cli_end_to_end(tmp_path, capsys, check_json):
     assert set(second) >= {"radius", "runs", "converged", "fraction", "lower95",
                            "worst_final_e1"}
     check_data = json.loads(check.read_text())
-    assert data["s_config"] == pytest.approx(check_data["choices"]["s_required"], rel=1e-12)
+    # sim/roa's radial coordinate is the paper's set-S s (reported beside the V(0) test)
+    assert data["s_config"] == pytest.approx(check_data["choices"]["s_required_set_S"],
+                                             rel=1e-12)
     assert data["uncertified_radius"] == check_data["choices"]["region_of_attraction_radius"]
     # runs.csv: one row per run; the convergence rule recomputed from its columns
     with open(out / "runs.csv", newline="") as fh:

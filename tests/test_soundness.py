@@ -197,26 +197,32 @@ def _with_figure(b, name, **kw):
     return type(b)(figs, b.curves, b.trajectory_sups, b.assumptions, b.settings)
 
 
-def _35d(v):
-    return next(c for c in v.conditions if c.id == "35d")
+def _35d(v, cid="35d_V0"):
+    return next(c for c in v.conditions if c.id == cid)
 
 
-def test_35d_lambda1_nonpositive_on_bounds_only_is_not_certain(toy_feasible):
+# both region tests of (35d): the V(0) test decided on, the paper's set-S test beside it
+REGION_TESTS = pytest.mark.parametrize("cid", ["35d_V0", "35d_set_S"])
+
+
+@REGION_TESTS
+def test_35d_lambda1_nonpositive_on_bounds_only_is_not_certain(toy_feasible, cid):
     problem, b = toy_feasible
     alpha = float(problem.gains["alpha"].min())
     # k_s far above what the estimates need (rho^2 / 4 with lambda1 = 1: about 150)
     problem = problem.with_gains(ks=np.full(6, 1e4))
     # zeta5: the bound makes lambda1 <= 0, the estimate leaves lambda1 > 0
     b2 = _with_figure(b, "zeta5", estimate=1e-3, bound=10 * alpha)
-    c = _35d(check(problem, b2))
+    c = _35d(check(problem, b2), cid)
     assert not c.holds and c.rhs == math.inf
     assert not c.certain, c
     # fails already on the estimates (lambda1 <= 0 there too): certain
     b3 = _with_figure(b, "zeta5", estimate=10 * alpha, bound=20 * alpha)
-    assert _35d(check(problem, b3)).certain
+    assert _35d(check(problem, b3), cid).certain
 
 
-def test_35d_finite_requirement_from_bounds_is_not_a_certain_failure(toy_feasible):
+@REGION_TESTS
+def test_35d_finite_requirement_from_bounds_is_not_a_certain_failure(toy_feasible, cid):
     problem, b = toy_feasible
     g = problem.gains
     k1, alpha = float(g["k1"].min()), float(g["alpha"].min())
@@ -224,13 +230,13 @@ def test_35d_finite_requirement_from_bounds_is_not_a_certain_failure(toy_feasibl
     # a Jbar bound that leaves lambda1 just above 0; the estimate (1) leaves it near 1
     jb = math.sqrt(4 * k1 * (alpha - beta2)) * 0.995
     b2 = _with_figure(b, "Jbar", estimate=1.0, bound=jb)
-    need = _35d(check(problem, b2)).rhs
+    need = _35d(check(problem, b2), cid).rhs
     assert math.isfinite(need)
-    c = _35d(check(problem.with_gains(ks=np.full(6, 0.99 * need)), b2))
+    c = _35d(check(problem.with_gains(ks=np.full(6, 0.99 * need)), b2), cid)
     assert not c.holds and not c.certain, c
     # with both ends at the bound the failure is on the estimates: certain
     b3 = _with_figure(b, "Jbar", estimate=jb, bound=jb)
-    c3 = _35d(check(problem.with_gains(ks=np.full(6, 1e-6)), b3))
+    c3 = _35d(check(problem.with_gains(ks=np.full(6, 1e-6)), b3), cid)
     assert not c3.holds and c3.certain, c3
 
 

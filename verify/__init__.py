@@ -129,9 +129,10 @@ def check_gains(problem: Any, *, samples: int | None = None, seed: int | None = 
                                  (f["zeta3"].value + f["zeta4"].value) / a)
         p2 = _with_gains(problem, a, beta)
         v2 = check(p2, b2, decide_on)
-        need = v2.conditions[-1].rhs
+        c_d = next(c for c in v2.conditions if c.id == "35d_V0")  # the (35d) decided on
+        need = c_d.rhs
         suggested.update(beta=beta, k_s=SUGGEST_MARGIN * need if math.isfinite(need) else None,
-                         k_s_note=v2.conditions[-1].note,
+                         k_s_note=c_d.note,
                          R_op_needed=v2.choices["s_required"])
         suggested.update(_region_admits_35d(v2.choices, b2))
     # reported beside the conditions (a necessary condition on the thrusters), not one of them
@@ -142,15 +143,15 @@ def check_gains(problem: Any, *, samples: int | None = None, seed: int | None = 
 
 
 def _region_admits_35d(choices: dict, bounds: Bounds) -> dict:
-    """Whether any gains can meet (35d) inside the admissible operating region: y(0) needs a
-    region of radius at least ``s_required_lower_bound`` whatever the gains (certified), and
+    """Whether any gains can meet (35d) (its V(0) test, the one decided on) inside the
+    admissible operating region: y(0) needs a region of radius at least
+    ``s_required_lower_bound`` whatever the gains (certified), and
     the pitch singularity bounds R_op by ``R_op_limit``. When the first exceeds the second,
     the advice "raise region.R_op" cannot be followed, and ``k_s_note`` says so plainly."""
     s_low, limit = choices["s_required_lower_bound_any_gains"], choices["R_op_limit"]
     out: dict = {"s_required_lower_bound": s_low, "R_op_limit": limit,
                  "region_admits_35d": None if limit is None else bool(s_low <= limit)}
     if limit is not None and s_low > limit:
-        factor = choices["region_radius_factor"]
         zeta5 = bounds["zeta5"]
         z5 = zeta5.estimate if zeta5.estimate is not None else zeta5.value
         out["k_s_note"] = (
@@ -158,7 +159,8 @@ def _region_admits_35d(choices: dict, bounds: Bounds) -> dict:
             f"needs a region of radius at least {s_low:.4g} (a certified lower bound; "
             f"{choices['s_required']:.4g} at the suggested gains), but region.R_op must stay "
             f"below {limit:.4g} (the pitch singularity: acos(region.cos_min) - sup|theta_d|). "
-            f"The lower bound is sqrt(2 max(m_high/2, 1) / min(1, m_low)) = {factor:.4g} times "
-            f"sqrt(||e1(0)||^2 + Q(0)), Q(0) at alpha = zeta5 >= {z5:.4g}, the least alpha "
-            f"(35c) allows. Start closer to the trajectory or shrink the weight balls W_B, V_B")
+            f"The lower bound is sqrt(V / lambda_U1), lambda_U1 = min(1, m_low) / 2 = "
+            f"{choices['lambda_U1']:.4g}, with V = ||e1(0)||^2 / 2 + Q(0) <= V(y(0), 0), Q(0) "
+            f"at alpha = zeta5 >= {z5:.4g}, the least alpha (35c) allows. Start closer to the "
+            f"trajectory or shrink the weight balls W_B, V_B")
     return out

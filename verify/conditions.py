@@ -3,7 +3,9 @@
 docs/formulation.md section 7. Scalar theorem, vector gains (docs/formulation.md section 5): the
 conditions use the smallest element of k1, k_s, alpha, beta; per-axis versions of (35a) are
 reported beside them. (35c) is decided in its corrected form ``alpha > beta2 + Jbar^2 / (4 k_B)``;
-the printed form with the minus sign is reported too (docs/derivation.md, D6).
+the printed form with the minus sign is reported too (docs/derivation.md, D6). (35d) is decided
+on V(y(0), 0) < lambda_U1 R^2 (``35d_V0``, the sublevel-set argument, docs/derivation.md D10);
+the paper's set-S test U2(y(0)) < lambda_U1 R^2 (``35d_set_S``) is reported beside it.
 """
 
 from __future__ import annotations
@@ -16,12 +18,16 @@ from auvsym.verify.figures import json_number as _num
 from scipy.optimize import minimize_scalar
 
 __all__ = ["Condition", "Verdict", "check", "best_split", "lambda1_max", "initial_y",
-           "SUGGEST_MARGIN"]
+           "SUGGEST_MARGIN", "DECIDING", "REPORTED_ONLY"]
 
 #: Suggested gains exceed the required values by this factor.
 SUGGEST_MARGIN = 1.05
 #: beta2 is chosen this much above zeta5 (35b asks for strict inequality).
 BETA2_MARGIN = 1.0 + 1e-6
+#: The conditions the verdict is decided on; (35d) is decided on the V(0) test.
+DECIDING = ("35a", "35b", "35c", "35d_V0")
+#: Reported beside them, never decided on: (35c) as printed, (35d) as the paper's set-S test.
+REPORTED_ONLY = ("35c_printed", "35d_set_S")
 
 
 @dataclass(frozen=True)
@@ -37,6 +43,8 @@ class Condition:
     certain: bool
     basis: str
     note: str = ""
+    #: the region test of (35d) in its own terms (value against lambda_U1 R^2), else None
+    region: dict | None = None
 
     @property
     def margin(self) -> float:
@@ -45,7 +53,10 @@ class Condition:
     def to_dict(self) -> dict:
         return {"id": self.id, "text": self.text, "lhs": _num(self.lhs), "rhs": _num(self.rhs),
                 "margin": _num(self.margin), "holds": bool(self.holds),
-                "certain": bool(self.certain), "basis": self.basis, "note": self.note}
+                "certain": bool(self.certain), "basis": self.basis, "note": self.note,
+                "decides": self.id in DECIDING,
+                "region": None if self.region is None else
+                {k: _num(v) if isinstance(v, float) else v for k, v in self.region.items()}}
 
 
 @dataclass
@@ -60,7 +71,7 @@ class Verdict:
 
     @property
     def holds(self) -> bool:
-        ids = {"35a", "35b", "35c", "35d"}
+        ids = set(DECIDING)
         ok = all(c.holds for c in self.conditions if c.id in ids)
         if self.decide_on == "componentwise":
             ok = all(c.holds for c in self.conditions if c.id in ids - {"35a"}) and \
@@ -69,7 +80,7 @@ class Verdict:
 
     @property
     def certain(self) -> bool:
-        ids = {"35a", "35b", "35c", "35d"}
+        ids = set(DECIDING)
         relevant = [c for c in self.conditions if c.id in ids]
         if self.holds:
             return all(c.certain for c in relevant)
@@ -114,7 +125,11 @@ def initial_y(problem, bounds, beta_min: float, alpha_q: float, index: int = 0,
     """||y(0)||, y = [z; sqrt(P); sqrt(Q)] (36), with P(0) (37) and a bound on Q(0) (38), for
     trajectory ``index``. Also a lower bound of the worst case of Q(0) over the ideal weights
     (``Q0_lower_bound``: lambda_max(Gamma) in place of lambda_min, ``alpha_low``, default
-    ``alpha_q``, in place of ``alpha_q``) and the ||y(0)|| made of it (``y0_lower_bound``)."""
+    ``alpha_q``, in place of ``alpha_q``) and the ||y(0)|| made of it (``y0_lower_bound``).
+
+    ``V0``: V(y(0), 0) = e1^T e1 / 2 + e2^T e2 / 2 + r^T M r / 2 + P(0) + Q(0) (39) with the
+    same P(0) (negative values taken as 0, as in ||y(0)||) and the bound of Q(0): an upper bound
+    of V(y(0), 0); ``V0_lower_bound`` the same with ``Q0_lower_bound``."""
     from auvsym.control.rise_nn import gain_vector
 
     ie = problem.initial_errors(index)
@@ -140,11 +155,16 @@ def initial_y(problem, bounds, beta_min: float, alpha_q: float, index: int = 0,
     Q0_low = a_low / 2 * (Wt**2 / lmax1 + Vt**2 / lmax2)
     z0 = ie["z_norm"]
     y0 = math.sqrt(z0**2 + max(P0, 0.0) + Q0)
+    e1, r = ie["e1"], ie["r"]
+    kinetic = 0.5 * float(e1 @ e1) + 0.5 * float(e2 @ e2) + \
+        0.5 * float(r @ (np.asarray(problem.vehicle.M, dtype=float) @ r))
     return {"trajectory": traj.name, "z0_norm": z0, "P0": float(P0), "Q0_bound": float(Q0),
             "y0_norm": y0, "P0_negative": bool(P0 < 0),
             "Q0_lower_bound": float(Q0_low),
             "y0_lower_bound": math.sqrt(z0**2 + max(P0, 0.0) + Q0_low),
-            "e1_norm": float(np.linalg.norm(ie["e1"])),
+            "e1_norm": float(np.linalg.norm(e1)),
+            "V0": kinetic + max(float(P0), 0.0) + float(Q0),
+            "V0_lower_bound": kinetic + max(float(P0), 0.0) + float(Q0_low),
             "note": "Q(0) bounded with ||W~||_F <= sqrt(W_B) + ||W_hat(0)||_F, "
                     "||V~||_F <= sqrt(V_B) + ||V_hat(0)||_F and the largest alpha"}
 
@@ -217,78 +237,126 @@ def check(problem, bounds, decide_on: str = "euclidean") -> Verdict:
                      jb.value**2 / (4 * kb_p), bool(am > beta2 - jb.value**2 / (4 * kb_p)),
                      False, f"zeta5: {z5.method}, Jbar: {jb.method}",
                      f"at k_B = {kb_p:.6g}; the printed sign would allow lambda1 <= 0")
-    # (35d): region of attraction; y(0) of every trajectory (the worst one counts)
+    # (35d): region of attraction; y(0) of every trajectory (the worst one counts). Two
+    # tests of the same region R = rho^-1(2 sqrt(lambda1 k_s)): the paper's set S,
+    # U2(y(0)) < lambda_U1 R^2, and the sublevel set of V, V(y(0), 0) < lambda_U1 R^2 (D10);
+    # the verdict uses the second. Both are k_s > rho(s)^2 / (4 lambda1) at their own s.
     alpha_q = float(gains["alpha"].max())
     z5e, jbe = est(z5), est(jb)
     y0s = [initial_y(problem, bounds, bm, alpha_q, i, alpha_low=am)
            for i in range(len(problem.trajectories))]
     y0 = max(y0s, key=lambda d: d["y0_norm"])
     m_low, m_high = f["m_low"].value, f["m_high"].value
+    lam_U1 = min(1.0, m_low) / 2
+    u2_coef = max(m_high / 2, 1.0)
     factor = math.sqrt(2 * max(m_high / 2, 1.0) / min(1.0, m_low))
-    s_req = y0["y0_norm"] * factor
-    # certified lower bounds of s_req: at these gains, and for any gains that can meet (35c)
-    # (alpha > beta2 > zeta5 >= its estimate; z(0) >= ||e1(0)||, whatever the gains)
-    s_low = max(d["y0_lower_bound"] for d in y0s) * factor
-    s_low_any = factor * max(
-        math.sqrt(d["e1_norm"] ** 2 + d["Q0_lower_bound"] * z5e / am) for d in y0s)
     R_op = problem.region.R_op
     pitch = bounds.trajectory_sups.get("pitch") or {}
     limit = pitch.get("R_op_limit")
+    # the requirement made of the estimates (lower bounds of the true sups: zeta5 and Jbar
+    # give the largest lambda1 any valid beta2, k_B allow, rho its estimate at the lower bound
+    # of s, y(0) its lower bound): failing it, (35d) fails whatever the true sups
+    lam1_est = lambda1_max(k1m, am, z5e, jbe) * (1 + 1e-12)
+    certified_inputs = bounds.rho_method == "bound" and \
+        {z5.method, jb.method, f["m_low"].method, f["m_high"].method} <= {"bound", "exact"}
+    # radius of the region of attraction for the configured k_s
+    roa = _rho_inverse(bounds, 2 * math.sqrt(max(lam1, 0.0) * ksm)) if lam1 > 0 else 0.0
+    common = dict(ksm=ksm, lam1=lam1, lam1_est=lam1_est, R_op=R_op, limit=limit,
+                  bounds=bounds, certified_inputs=certified_inputs, roa=roa, lam_U1=lam_U1)
+    # the paper's test (unchanged): s = ||y(0)|| factor, U2(y(0)) = max(m_high/2, 1) ||y(0)||^2
+    s_req_S = y0["y0_norm"] * factor
+    s_low_S = max(d["y0_lower_bound"] for d in y0s) * factor
+    s_low_any_S = factor * max(
+        math.sqrt(d["e1_norm"] ** 2 + d["Q0_lower_bound"] * z5e / am) for d in y0s)
+    c_dS = _region_condition(
+        "35d_set_S", "k_s_min > rho(s_req)^2 / (4 lambda1), s_req = sqrt(U2(y(0)) / "
+        "lambda_U1)  (paper's set S; reported, not decided on)",
+        quantity="U2(y(0))", value=u2_coef * y0["y0_norm"] ** 2, s_req=s_req_S,
+        s_low=s_low_S, s_expr="||y(0)|| sqrt(2 max(m_high/2, 1) / min(1, m_low))",
+        basis=f"rho: {bounds.rho_method}, y(0): P(0) exact, Q(0) bound",
+        trajectory=y0["trajectory"], **common)
+    # the sublevel-set test: s = sqrt(V(y(0), 0) / lambda_U1)
+    yV = max(y0s, key=lambda d: d["V0"])
+    V0 = yV["V0"]
+    s_req_V = math.sqrt(V0 / lam_U1)
+    s_low_V = math.sqrt(max(d["V0_lower_bound"] for d in y0s) / lam_U1)
+    # for any gains that can meet (35c): V(y(0), 0) >= ||e1(0)||^2 / 2 + Q(0) at alpha = zeta5
+    s_low_any_V = max(math.sqrt((0.5 * d["e1_norm"] ** 2 + d["Q0_lower_bound"] * z5e / am)
+                                / lam_U1) for d in y0s)
+    c_dV = _region_condition(
+        "35d_V0", "k_s_min > rho(s_req)^2 / (4 lambda1), s_req = sqrt(V(y(0), 0) / "
+        "lambda_U1)  (y(0) in the sublevel set {V < lambda_U1 R^2})",
+        quantity="V(y(0), 0)", value=V0, s_req=s_req_V, s_low=s_low_V,
+        s_expr="sqrt(V(y(0), 0) / lambda_U1)",
+        basis=f"rho: {bounds.rho_method}, V(y(0), 0): e1, e2, r, M and P(0) exact, Q(0) "
+              "bound", trajectory=yV["trajectory"], **common)
+    per_axis = _per_axis(gains, f)
+    # s_required and its lower bounds: the deciding (V(0)) test's; the set-S ones beside
+    choices = {"k_B": kB, "k_A": k1m - kB, "beta2": beta2, "lambda1": lam1,
+               "region_of_attraction_radius": roa, "s_required": s_req_V,
+               "region_radius_factor": factor, "lambda_U1": lam_U1,
+               "s_required_lower_bound": s_low_V,
+               "s_required_lower_bound_any_gains": s_low_any_V,
+               "s_required_set_S": s_req_S, "s_required_lower_bound_set_S": s_low_S,
+               "s_required_lower_bound_any_gains_set_S": s_low_any_S, "R_op_limit": limit,
+               "lambda1_estimate": lam1_est}
+    suggested = _suggest(problem, bounds, k1m, jb.value, beta2)
+    y0 = dict(y0, V0=V0, V0_lower_bound=yV["V0_lower_bound"], V0_trajectory=yV["trajectory"],
+              U2=u2_coef * y0["y0_norm"] ** 2)
+    return Verdict([c_a, c_b, c_c, c_cp, c_dV, c_dS], per_axis, choices, suggested, y0, notes,
+                   decide_on)
+
+
+def _region_condition(id_, text, *, quantity, value, s_req, s_low, s_expr, basis, trajectory,
+                      ksm, lam1, lam1_est, R_op, limit, bounds, certified_inputs, roa,
+                      lam_U1) -> Condition:
+    """One region test of (35d): ``value < lambda_U1 R^2`` with R = rho^-1(2 sqrt(lambda1
+    k_s)), read as k_s_min > rho(s_req)^2 / (4 lambda1) at s_req = sqrt(value / lambda_U1).
+    ``s_low`` is a certified lower bound of ``s_req`` (the worst case of Q(0) over the ideal
+    weights bounded from below); ``certified_inputs`` says whether rho, zeta5, Jbar, m_low and
+    m_high are all certified (a pass is then certain)."""
     if lam1 <= 0:
-        ks_need, note_d = math.inf, "lambda1 <= 0: no k_s gives a region of attraction"
+        ks_need, note = math.inf, "lambda1 <= 0: no k_s gives a region of attraction"
     elif s_req > R_op * (1 + 1e-12):
         ks_need = math.inf
-        head = (f"y(0) needs rho^-1(2 sqrt(lambda1 k_s)) > {s_req:.4g} = ||y(0)|| "
-                f"sqrt(2 max(m_high/2, 1) / min(1, m_low)), beyond the operating region "
-                f"R_op = {R_op:g} where rho is known")
+        head = (f"y(0) needs rho^-1(2 sqrt(lambda1 k_s)) > {s_req:.4g} = {s_expr}, beyond the "
+                f"operating region R_op = {R_op:g} where rho is known")
         if limit is not None and s_low > limit:
-            note_d = (f"{head}, and beyond every admissible region: (35d) cannot be met "
-                      f"inside the admissible region with these gains (y(0) needs a radius of "
-                      f"at least {s_low:.4g}, a certified lower bound, while region.R_op must "
-                      f"stay below {limit:.4g}, the pitch singularity); start closer to the "
-                      f"trajectory")
+            note = (f"{head}, and beyond every admissible region: (35d) cannot be met "
+                    f"inside the admissible region with these gains (y(0) needs a radius of "
+                    f"at least {s_low:.4g}, a certified lower bound, while region.R_op must "
+                    f"stay below {limit:.4g}, the pitch singularity); start closer to the "
+                    f"trajectory")
         else:
             room = "" if limit is None else \
                 f"; the pitch singularity admits R_op up to {limit:.4g}"
-            note_d = (f"{head}: raise region.R_op to at least {s_req:.4g} (every bound then "
-                      f"grows{room}) or start closer to the trajectory")
+            note = (f"{head}: raise region.R_op to at least {s_req:.4g} (every bound then "
+                    f"grows{room}) or start closer to the trajectory")
     else:
         rho_req = bounds.rho(s_req)
         ks_need = rho_req**2 / (4 * lam1)
-        note_d = (f"rho({s_req:.4g}) = {rho_req:.4g} ({bounds.rho_method}); region of "
-                  f"attraction radius rho^-1(2 sqrt(lambda1 k_s)) must exceed {s_req:.4g}")
-    # the requirement made of the estimates (lower bounds of the true sups: zeta5 and Jbar
-    # give the largest lambda1 any valid beta2, k_B allow, rho its estimate at s_low, y(0)
-    # its lower bound): failing it, (35d) fails whatever the true sups
-    lam1_est = lambda1_max(k1m, am, z5e, jbe) * (1 + 1e-12)
+        note = (f"rho({s_req:.4g}) = {rho_req:.4g} ({bounds.rho_method}); region of "
+                f"attraction radius rho^-1(2 sqrt(lambda1 k_s)) must exceed {s_req:.4g}")
     if lam1_est <= 0 or s_low > R_op * (1 + 1e-12):
         need_est = math.inf
     else:
         need_est = _curve_estimate_at(bounds.curves["rho"], s_low) ** 2 / (4 * lam1_est)
-    holds_d = bool(ksm > ks_need)
-    if holds_d:
-        certain_d = bounds.rho_method == "bound" and \
-            {z5.method, jb.method, f["m_low"].method, f["m_high"].method} <= {"bound", "exact"}
+    holds = bool(ksm > ks_need)
+    if holds:
+        certain = certified_inputs
     else:
-        certain_d = not (ksm > need_est)
-        if not certain_d:
-            note_d += ("; not certain: it fails on the bounds, not on the estimates "
-                       f"(k_s_min > {need_est:.4g} there)")
-    c_d = Condition("35d", "k_s_min > rho(s_req)^2 / (4 lambda1)  (y(0) inside the region)",
-                    ksm, ks_need, holds_d, certain=certain_d,
-                    basis=f"rho: {bounds.rho_method}, y(0): P(0) exact, Q(0) bound",
-                    note=note_d)
-    # radius of the region of attraction for the configured k_s
-    roa = _rho_inverse(bounds, 2 * math.sqrt(max(lam1, 0.0) * ksm)) if lam1 > 0 else 0.0
-    per_axis = _per_axis(gains, f)
-    choices = {"k_B": kB, "k_A": k1m - kB, "beta2": beta2, "lambda1": lam1,
-               "region_of_attraction_radius": roa, "s_required": s_req,
-               "region_radius_factor": factor, "s_required_lower_bound": s_low,
-               "s_required_lower_bound_any_gains": s_low_any, "R_op_limit": limit,
-               "lambda1_estimate": lam1_est}
-    suggested = _suggest(problem, bounds, k1m, jb.value, beta2)
-    return Verdict([c_a, c_b, c_c, c_cp, c_d], per_axis, choices, suggested, y0, notes,
-                   decide_on)
+        certain = not (ksm > need_est)
+        if not certain:
+            note += ("; not certain: it fails on the bounds, not on the estimates "
+                     f"(k_s_min > {need_est:.4g} there)")
+    bound_R2 = lam_U1 * roa**2
+    region = {"quantity": quantity, "value": float(value), "lambda_U1": lam_U1,
+              "R": roa, "lambda_U1_R2": bound_R2, "margin": bound_R2 - float(value),
+              "s_required": s_req, "s_required_lower_bound": s_low, "k_s_needed": ks_need,
+              "k_s_needed_estimate": need_est, "holds": holds, "certain": bool(certain),
+              "trajectory": trajectory}
+    return Condition(id_, text, ksm, ks_need, holds, certain=bool(certain), basis=basis,
+                     note=note, region=region)
 
 
 def _curve_estimate_at(curve, s: float) -> float:

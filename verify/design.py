@@ -9,11 +9,16 @@ config's and are not changed.
 
 Two answers, both results:
 
-* **no certified config exists**, proved by a certified lower bound: whatever the gains,
-  ``s_req = ||y(0)|| sqrt(2 max(m_high/2, 1) / min(1, m_low)) >= ||[e1(0); e2(0)]|| times that
-  factor``, with e1(0) fixed by the initial state and ||e2(0)|| at its least over every
-  k1 >= 0 (e2(0) = J(eta(0))^-1 (k1 e1(0) + eta_d_dot(0)) - nu(0) is affine in k1: a
-  nonnegative least-squares problem). (35d) needs s_req <= R_op, and R_op must stay below
+* **no certified config exists**, proved by a certified lower bound: (35d) is decided on
+  V(y(0), 0) < lambda_U1 R^2 (check-gains' ``35d_V0``, docs/derivation.md D10), that is on
+  ``s_req = sqrt(V(y(0), 0) / lambda_U1)``, lambda_U1 = min(1, m_low) / 2; whatever the gains,
+  V(y(0), 0) >= ||e1(0)||^2 / 2 + ||e2(0)||^2 / 2 + r(0)^T M r(0) / 2 (P(0) and Q(0) are not
+  negative), with e1(0) fixed by the initial state, ||e2(0)|| at its least over every k1 >= 0
+  (e2(0) = J(eta(0))^-1 (k1 e1(0) + eta_d_dot(0)) - nu(0) is affine in k1: a nonnegative
+  least-squares problem) and r(0)^T M r(0) at its least over one k1 >= 0 and one alpha >= 0
+  (r(0) = e2_dot(0) + alpha e2(0) is affine in (k1, alpha, alpha k1): relaxed to three
+  independent nonnegative coefficients, again nonnegative least squares). (35d) needs
+  s_req <= R_op, and R_op must stay below
   ``R_op_limit = acos(cos_min) - sup|theta_d|`` (the pitch singularity; sup|theta_d| sampled, a
   lower bound, so the limit is an upper bound). When the lower bound reaches the limit, no
   choice works: ``blocking = "35d"``, ``exhaustive = True``.
@@ -51,7 +56,7 @@ from auvsym.verify.bounds import (
     update_law_constant,
     zeta5_terms,
 )
-from auvsym.verify.conditions import initial_y
+from auvsym.verify.conditions import REPORTED_ONLY, initial_y
 from auvsym.verify.registry import estimate_bounds
 
 from auvsym.model import kinematics as kin
@@ -82,6 +87,7 @@ class DesignResult:
     check: Any = None
     ideal_weights: dict = field(default_factory=dict)
     factor: float = math.nan
+    lambda_U1: float = math.nan
     candidates: list[dict] = field(default_factory=list)
     searched: dict = field(default_factory=dict)
     seconds: float = 0.0
@@ -89,6 +95,7 @@ class DesignResult:
     def to_dict(self) -> dict:
         out: dict[str, Any] = {"feasible": self.feasible, "exhaustive": self.exhaustive,
                                "message": self.message, "factor": self.factor,
+                               "lambda_U1": self.lambda_U1,
                                "ideal_weights": self.ideal_weights, "searched": self.searched,
                                "candidates": self.candidates, "seconds": self.seconds}
         if self.feasible:
@@ -104,9 +111,16 @@ class DesignResult:
 
 # ---------------------------------------------------------------------- gain-free facts
 def region_factor(problem) -> float:
-    """sqrt(2 max(m_high/2, 1) / min(1, m_low)): s_req = ||y(0)|| times this (exact)."""
+    """sqrt(2 max(m_high/2, 1) / min(1, m_low)): the paper's set-S test (check-gains'
+    ``35d_set_S``, reported only) needs ||y(0)|| times this below R (exact)."""
     ev = np.linalg.eigvalsh(problem.vehicle.M)
     return math.sqrt(2 * max(ev.max() / 2, 1.0) / min(1.0, ev.min()))
+
+
+def lambda_u1(problem) -> float:
+    """lambda_U1 = min(1, m_low) / 2 (U1(y) = lambda_U1 ||y||^2 <= V): the V(0) test
+    (``35d_V0``, decided on) needs sqrt(V(y(0), 0) / lambda_U1) below R (exact)."""
+    return min(1.0, float(np.linalg.eigvalsh(problem.vehicle.M).min())) / 2
 
 
 def _e2_least(problem, index: int) -> tuple[np.ndarray, float, np.ndarray]:
@@ -142,16 +156,54 @@ def pitch_limit(problem, n_times: int = 20001, n_params: int = 16, seed: int = 0
     return math.acos(problem.cos_min) - worst
 
 
+def _r_least_M(problem, index: int) -> tuple[float, str]:
+    """A lower bound of r(0)^T M r(0) over one k1 >= 0 and one alpha >= 0 for the six axes (the
+    searched space), and how it was obtained.
+
+    r(0) = e2_dot(0) + alpha e2(0) with e2(0) = u + k1 w and e2_dot(0) = p + k1 q affine in
+    k1 (tau(0) = f_d_hat(0) does not depend on the gains, mu(0) = 0): r(0) = p + k1 q +
+    alpha u + (alpha k1) w. Taking c = (k1, alpha, alpha k1) as three independent nonnegative
+    numbers only enlarges the set, so min over c >= 0 of ||L^T (p + [q u w] c)||^2 (M = L L^T,
+    a nonnegative least-squares problem) is a lower bound. The affine pieces are read off
+    :meth:`Problem.initial_errors` at k1 = 0 and 1 and checked at k1 = 2; if the check fails
+    the bound is 0 (always valid)."""
+    from scipy.optimize import nnls
+
+    def pieces(k1: float, alpha: float):
+        ie = problem.with_gains(k1=np.full(6, k1), alpha=np.full(6, alpha)).initial_errors(index)
+        return ie["e2"], ie["r"] - alpha * ie["e2"]
+
+    (u, p), (e2_1, ed_1), (e2_2, ed_2) = (pieces(k, 1.0) for k in (0.0, 1.0, 2.0))
+    w, q = e2_1 - u, ed_1 - p
+    scale = 1.0 + max(np.abs(np.concatenate([u, p, w, q])).max(), 0.0)
+    if not (np.allclose(u + 2 * w, e2_2, rtol=1e-9, atol=1e-12 * scale) and
+            np.allclose(p + 2 * q, ed_2, rtol=1e-9, atol=1e-12 * scale)):
+        return 0.0, "0 (r(0) is not affine in k1 here)"
+    L = np.linalg.cholesky(np.asarray(problem.vehicle.M, dtype=float))
+    C = L.T @ np.column_stack([q, u, w])
+    _, res = nnls(C, -(L.T @ p))
+    # the residual norm, less a rounding allowance, squared
+    low = max(float(res) - 1e-12 * (1.0 + float(np.linalg.norm(L.T @ p))), 0.0) ** 2
+    return low, "min over (k1, alpha, alpha k1) >= 0 of r(0)^T M r(0) (nonnegative least squares)"
+
+
 def s_required_lower_bound(problem) -> tuple[float, list[dict]]:
-    """A certified lower bound of s_req over every choice of gains, radii and region, and the
-    per-trajectory pieces (||e1(0)||, least ||e2(0)||)."""
-    f = region_factor(problem)
+    """A certified lower bound of s_req = sqrt(V(y(0), 0) / lambda_U1) over the searched gains
+    (any radii and region), and the per-trajectory pieces: V(y(0), 0) >= ||e1(0)||^2 / 2 +
+    ||e2(0)||^2 / 2 + r(0)^T M r(0) / 2 (P(0) and Q(0) are not negative), with the least
+    ||e2(0)|| over every k1 >= 0 (6 entries) and the least r(0)^T M r(0) over one k1 >= 0 and
+    one alpha >= 0 (:func:`_r_least_M`), each minimised on its own."""
+    lam_U1 = lambda_u1(problem)
     rows = []
     for i, traj in enumerate(problem.trajectories):
         e1, e2min, k1 = _e2_least(problem, i)
-        rows.append({"trajectory": traj.name, "e1_norm": float(np.linalg.norm(e1)),
+        rMr, how = _r_least_M(problem, i)
+        e1n = float(np.linalg.norm(e1))
+        V_low = 0.5 * e1n**2 + 0.5 * e2min**2 + 0.5 * rMr
+        rows.append({"trajectory": traj.name, "e1_norm": e1n,
                      "e2_least_norm": e2min, "k1_at_least": k1.tolist(),
-                     "lower_bound": f * math.hypot(float(np.linalg.norm(e1)), e2min)})
+                     "rMr_least": rMr, "rMr_method": how, "V0_lower_bound": V_low,
+                     "lower_bound": math.sqrt(V_low / lam_U1)})
     return max(r["lower_bound"] for r in rows), rows
 
 
@@ -212,7 +264,7 @@ def _zeta5_coefficients(cf: dict) -> tuple[float, float]:
     return sum(zeta5_terms(1.0, 0.0, *args)), sum(zeta5_terms(0.0, 1.0, *args))
 
 
-def _evaluate(problem, bounds, *, k1: float, lam: float, R: float, factor: float,
+def _evaluate(problem, bounds, *, k1: float, lam: float, R: float, lam_U1: float,
               W0: float, V0: float) -> dict | None:
     """The best (gamma1, gamma2) and the gains they imply for one (k1, lambda1, R_op) and the
     certified figures of the current candidate; None when no gamma pair keeps s_req inside."""
@@ -241,8 +293,8 @@ def _evaluate(problem, bounds, *, k1: float, lam: float, R: float, factor: float
             beta2 = zeta5 * (1 + 1e-6) + 1e-12
             alpha = (1 + MARGIN) * (beta2 + jbar**2 / (4 * k_B) + lam)
             beta = (1 + MARGIN) * (z1 + z2 + (z3 + z4) / alpha)
-            y = _y0(problem, bounds, e2, e2_dot, ie["e1"], alpha, beta, g1, g2, W0, V0)
-            s_req = factor * y
+            v0 = _V0(problem, bounds, e2, e2_dot, ie["e1"], alpha, beta, g1, g2, W0, V0)
+            s_req = math.sqrt(v0 / lam_U1)
             if s_req > R / (1 + REGION_MARGIN):
                 continue
             i = int(np.searchsorted(curve.s, s_req - 1e-15))
@@ -253,7 +305,8 @@ def _evaluate(problem, bounds, *, k1: float, lam: float, R: float, factor: float
             ks = (1 + MARGIN) * rho**2 / (4 * lam)
             cand = {"k1": k1, "lambda1": lam, "k_B": k_B, "alpha": alpha, "beta": beta,
                     "beta2": beta2, "ks": ks, "Gamma1": g1, "Gamma2": g2, "W_B": c.W_B,
-                    "V_B": c.V_B, "R_op": R, "s_required": s_req, "rho_at_s_required": rho}
+                    "V_B": c.V_B, "R_op": R, "s_required": s_req, "V0": v0,
+                    "rho_at_s_required": rho}
             if best is None or ks < best["ks"]:
                 best = cand
     return best
@@ -266,16 +319,18 @@ def update_law_constant_scalar(problem, cf: dict, g1: float, g2: float) -> float
                                   cf["g0"] * cf["g1"])
 
 
-def _y0(problem, bounds, e2, e2_dot, e1, alpha, beta, g1, g2, W0, V0) -> float:
-    """||y(0)|| as (35d) computes it (verify.conditions.initial_y), for other alpha, beta and
-    Gammas: r(0) = e2_dot(0) + alpha e2(0), P(0) with beta, Q(0) with alpha and the Gammas."""
+def _V0(problem, bounds, e2, e2_dot, e1, alpha, beta, g1, g2, W0, V0) -> float:
+    """V(y(0), 0) as (35d) computes it (``V0`` of verify.conditions.initial_y), for other
+    alpha, beta and Gammas: e1^T e1 / 2 + e2^T e2 / 2 + r^T M r / 2 + P(0) + Q(0) with
+    r(0) = e2_dot(0) + alpha e2(0), P(0) with beta, Q(0) with alpha and the Gammas."""
     c = problem.controller
     r = e2_dot + alpha * e2
-    z2 = float(e1 @ e1 + e2 @ e2 + r @ r)
+    M = np.asarray(problem.vehicle.M, dtype=float)
+    kinetic = 0.5 * float(e1 @ e1) + 0.5 * float(e2 @ e2) + 0.5 * float(r @ (M @ r))
     base = initial_y(problem, bounds, 0.0, 0.0)  # P(0) at beta = 0 is -e2^T N(0)
     P0 = beta * float(np.sum(np.abs(e2))) + base["P0"]
     Q0 = alpha / 2 * ((math.sqrt(c.W_B) + W0) ** 2 / g1 + (math.sqrt(c.V_B) + V0) ** 2 / g2)
-    return math.sqrt(z2 + max(P0, 0.0) + Q0)
+    return kinetic + max(P0, 0.0) + Q0
 
 
 def design(config_path: str | Path, *, samples: int = 2000, seed: int = 0,
@@ -301,20 +356,24 @@ def design(config_path: str | Path, *, samples: int = 2000, seed: int = 0,
     problem = build_problem(path)
     problem._rise("design")
     factor = region_factor(problem)
+    lam_U1 = lambda_u1(problem)
     lb, rows = s_required_lower_bound(problem)
     limit = pitch_limit(problem, seed=seed)
-    res = DesignResult(False, False, factor=factor)
+    res = DesignResult(False, False, factor=factor, lambda_U1=lam_U1)
     res.searched = {"k1": list(k1_grid), "lambda1_fractions": list(lambda_fractions),
                     "gamma_grid": [float(g) for g in GAMMA_GRID], "iterations": iterations,
                     "margins": {"gains": MARGIN, "region": REGION_MARGIN},
                     "s_required_lower_bound": lb, "lower_bound_pieces": rows,
                     "R_op_limit": limit}
     if lb >= limit:
-        res.exhaustive, res.blocking, res.lower_bound, res.limit = True, "35d", lb, limit
+        res.exhaustive, res.blocking, res.lower_bound, res.limit = True, "35d_V0", lb, limit
         res.message = (
-            f"no certified config exists: (35d) needs s_req = ||y(0)|| x {factor:.4g} <= "
-            f"R_op, and whatever the gains s_req >= {lb:.4g} (||e1(0)|| and the least "
-            f"||e2(0)|| over every k1 >= 0, a certified lower bound), while R_op must stay "
+            f"no certified config exists: (35d) needs s_req = sqrt(V(y(0), 0) / lambda_U1) "
+            f"<= R_op (lambda_U1 = {lam_U1:.4g}), and whatever the gains s_req >= {lb:.4g} "
+            f"(V(y(0), 0) >= (||e1(0)||^2 + ||e2(0)||^2 + r(0)^T M r(0)) / 2 with the least "
+            f"||e2(0)|| over every k1 >= 0 and the least r(0)^T M r(0) over every k1, alpha >= "
+            f"0 taken one value for the six axes, as the search does; a certified lower "
+            f"bound), while R_op must stay "
             f"below {limit:.4g} (the pitch singularity: acos(cos_min) - sup|theta_d|); start "
             f"closer to the trajectory")
         res.seconds = time.perf_counter() - t0
@@ -344,7 +403,8 @@ def design(config_path: str | Path, *, samples: int = 2000, seed: int = 0,
                 except Exception as exc:  # noqa: BLE001 -- a candidate that cannot be bounded
                     say(f"  k1 = {k1:g}, lambda1 = {lam:.3g}, R_op = {R:.4g}: {exc}")
                     break
-                ev = _evaluate(vp, bounds, k1=k1, lam=lam, R=R, factor=factor, W0=W0, V0=V0)
+                ev = _evaluate(vp, bounds, k1=k1, lam=lam, R=R, lam_U1=lam_U1, W0=W0,
+                               V0=V0)
                 if ev is None:
                     # no gamma pair fits: shrink nothing more; try a larger region once
                     if R >= 0.97 * limit * 0.999:
@@ -384,20 +444,21 @@ def design(config_path: str | Path, *, samples: int = 2000, seed: int = 0,
             res.message = (f"found: check-gains certifies it (holds, certain) with k_s = "
                            f"{cand['ks']:.4g}")
             break
-        failing = [c for c in out["conditions"] if not c["holds"] and c["id"] != "35c_printed"]
+        failing = [c for c in out["conditions"]
+                   if not c["holds"] and c["id"] not in REPORTED_ONLY]
         cand["check"] = {"verdict": out["verdict"], "certain": out["certain"],
                          "failing": [c["id"] for c in failing]}
     if not res.feasible:
         best = cands[0] if cands else None
         res.chosen = best
         if best is None:
-            res.blocking = "35d"
+            res.blocking = "35d_V0"
             res.message = ("none found in the searched space: no candidate kept s_req inside "
                            "a region the pitch singularity admits with certified figures")
             res.lower_bound, res.limit = lb, limit
         else:
             chk = best.get("check", {})
-            res.blocking = (chk.get("failing") or ["35d"])[0]
+            res.blocking = (chk.get("failing") or ["35d_V0"])[0]
             res.lower_bound, res.limit = best["s_required"], best["R_op"]
             res.message = (f"none found in the searched space (not a proof: the search is a "
                            f"grid): the best candidate fails {res.blocking} in check-gains")

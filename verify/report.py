@@ -54,6 +54,33 @@ def _cond_rows(d: dict):
         yield (c["id"], _g(c["lhs"]), _g(c["rhs"]), _g(c["margin"]), state, c["text"])
 
 
+_REGION_HEADER = ("test", "quantity", "value", "lambda_U1 R^2", "margin", "k_s needed",
+                  "state", "s_req")
+
+
+def _region_rows(d: dict):
+    """The two region tests of (35d) in their own terms: V(y(0), 0) (decided on) and the
+    paper's U2(y(0)) against lambda_U1 R^2 (an older JSON without them gives no rows)."""
+    for c in d["conditions"]:
+        r = c.get("region")
+        if not r:
+            continue
+        state = ("holds" if c["holds"] else "FAILS") + ("" if c["certain"] else
+                                                        " (not certain)")
+        state += "" if c.get("decides", True) else " [reported]"
+        yield (c["id"], r["quantity"], _g(r["value"]), _g(r["lambda_U1_R2"]), _g(r["margin"]),
+               _g(r["k_s_needed"]), state, _g(r["s_required"]))
+
+
+def _region_intro(d: dict) -> str:
+    ch = d["choices"]
+    return (f"(35d) region tests: R = rho^-1(2 sqrt(lambda1 k_s)) = "
+            f"{_g(ch['region_of_attraction_radius'])}, lambda_U1 = min(1, m_low)/2 = "
+            f"{_g(ch.get('lambda_U1'))}; the verdict uses V(y(0), 0) < lambda_U1 R^2 (35d_V0, "
+            f"the sublevel set of V), the paper's U2(y(0)) < lambda_U1 R^2 (35d_set_S) is "
+            f"reported beside it")
+
+
 def _table(rows, header) -> str:
     rows = [tuple(str(x) for x in r) for r in rows]
     w = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h)
@@ -141,6 +168,11 @@ def terminal(d: dict, registry: Registry | None = None) -> str:
     for c in d["conditions"]:
         if c["note"]:
             parts.append(f"  {c['id']}: {c['note']}")
+    region = list(_region_rows(d))
+    if region:
+        parts.append("")
+        parts.append(_region_intro(d))
+        parts.append(_table(region, _REGION_HEADER))
     ch = d["choices"]
     parts.append(f"  choices: k_B = {_g(ch['k_B'])}, beta2 = {_g(ch['beta2'])}, lambda1 = "
                  f"{_g(ch['lambda1'])}, region-of-attraction radius = "
@@ -148,7 +180,9 @@ def terminal(d: dict, registry: Registry | None = None) -> str:
     y0 = d["y0"]
     parts.append(f"  y(0): ||z(0)|| = {_g(y0['z0_norm'])}, P(0) = {_g(y0['P0'])} (with the "
                  f"proof's scalar beta1 = min beta), Q(0) <= {_g(y0['Q0_bound'])}, "
-                 f"||y(0)|| <= {_g(y0['y0_norm'])}")
+                 f"||y(0)|| <= {_g(y0['y0_norm'])}" +
+                 ("" if "V0" not in y0 else
+                  f", V(y(0), 0) <= {_g(y0['V0'])}, U2(y(0)) <= {_g(y0['U2'])}"))
     if d["per_axis"]:
         parts.append("")
         parts.append("Per-axis (35a) (componentwise norms, Xian et al. 2004)")
@@ -209,10 +243,16 @@ def markdown(d: dict, registry: Registry | None = None) -> str:
     parts.append(_md_table(("id", "lhs", "rhs", "margin", "state", "condition", "note"),
                            [(*r, c["note"]) for r, c in zip(_cond_rows(d), d["conditions"],
                                                             strict=True)]))
+    region = list(_region_rows(d))
+    if region:
+        parts += ["", _region_intro(d) + ":", ""]
+        parts.append(_md_table(_REGION_HEADER, region))
     ch = d["choices"]
     parts += ["", f"k_B = {_g(ch['k_B'])}, beta2 = {_g(ch['beta2'])}, lambda1 = "
               f"{_g(ch['lambda1'])}, region-of-attraction radius "
-              f"{_g(ch['region_of_attraction_radius'])}, required {_g(ch['s_required'])}."]
+              f"{_g(ch['region_of_attraction_radius'])}, required {_g(ch['s_required'])}" +
+              ("" if "s_required_set_S" not in ch else
+               f" (V(0) test; the set-S test requires {_g(ch['s_required_set_S'])})") + "."]
     if d["per_axis"]:
         parts += ["", "## Per-axis (35a)", ""]
         parts.append(_md_table(("axis", "beta_i", "rhs_i", "state"),

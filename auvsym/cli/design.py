@@ -28,9 +28,11 @@ def _header(config: str, res) -> str:
 def _print(res, config: str) -> None:
     print(f"auvsym design {config}\n")
     s = res.searched
-    print(f"factor sqrt(2 max(m_high/2, 1) / min(1, m_low)) = {res.factor:.6g} (exact)")
+    print(f"lambda_U1 = min(1, m_low) / 2 = {res.lambda_U1:.6g} (exact); (35d) is decided on "
+          f"s_req = sqrt(V(y(0), 0) / lambda_U1)")
     print(f"s_req >= {s['s_required_lower_bound']:.6g} whatever the gains (certified: "
-          f"||e1(0)|| and the least ||e2(0)|| over k1 >= 0)")
+          f"V(y(0), 0) >= (||e1(0)||^2 + ||e2(0)||^2 + r(0)^T M r(0)) / 2, the least ||e2(0)|| "
+          f"over k1 >= 0, the least r(0)^T M r(0) over scalar k1, alpha >= 0)")
     print(f"R_op < {s['R_op_limit']:.6g} (pitch singularity: acos(cos_min) - sup|theta_d|, "
           f"sup sampled)")
     if res.ideal_weights:

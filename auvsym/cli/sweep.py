@@ -56,6 +56,7 @@ def check_point(ctx: tuple, point: dict) -> dict:
 
     from auvsym.sim.montecarlo import problem_for
     from auvsym.verify import check_gains
+    from auvsym.verify.conditions import REPORTED_ONLY
 
     source, samples = ctx
     pb = problem_for(source).with_gains(**{k: np.full(6, float(v)) for k, v in point.items()})
@@ -64,7 +65,7 @@ def check_point(ctx: tuple, point: dict) -> dict:
     return {"verdict": d["verdict"], "certain": d["certain"],
             "certified": bool(d["verdict"] == "holds" and d["certain"]),
             "failing": [c["id"] for c in d["conditions"]
-                        if not c["holds"] and c["id"] != "35c_printed"],
+                        if not c["holds"] and c["id"] not in REPORTED_ONLY],
             "region_of_attraction_radius": ch.get("region_of_attraction_radius"),
             "s_required": ch.get("s_required"), "samples": samples}
 
