@@ -2,14 +2,15 @@
 
 The radius
 ----------
-A run's radius is the quantity the region of attraction of Theorem 2 is stated in
-(docs/check-gains.md, (35d)): ``s = ||y(0)|| sqrt(2 max(m_high/2, 1) / min(1, m_low))`` with
-``y = [z; sqrt(P); sqrt(Q)]``, ``z = [e1; e2; r]`` (18), ``P(0) = beta_min sum|e2_i(0)| -
-e2(0)^T (N_d(0) + N_B(0))`` (37) and the bound ``Q(0) <= alpha_max / 2 ((sqrt(W_B) +
-||W_hat(0)||_F)^2 / lambda_min(Gamma1) + (sqrt(V_B) + ||V_hat(0)||_F)^2 / lambda_min(Gamma2))``
-(38), exactly as :func:`auvsym.verify.conditions.initial_y` computes them (with
-``max(P(0), 0)``). So the runs and the certified radius ``rho^-1(2 sqrt(lambda1 k_s))`` sit
-on one axis.
+A run's radius is the quantity the paper's set-S test of (35d) states the region of attraction
+of Theorem 2 in (docs/check-gains.md, ``35d_set_S``; check-gains decides on the V(0) test,
+whose sublevel set contains every start this s puts inside):
+``s = ||y(0)|| sqrt(2 max(m_high/2, 1) / min(1, m_low))`` with ``y = [z; sqrt(P); sqrt(Q)]``,
+``z = [e1; e2; r]`` (18), ``P(0) = beta_min sum|e2_i(0)| - e2(0)^T (N_d(0) + N_B(0))`` (37)
+and the bound ``Q(0) <= alpha_max / 2 ((sqrt(W_B) + ||W_hat(0)||_F)^2 / lambda_min(Gamma1) +
+(sqrt(V_B) + ||V_hat(0)||_F)^2 / lambda_min(Gamma2))`` (38), exactly as
+:func:`auvsym.verify.conditions.initial_y` computes them (with ``max(P(0), 0)``). So the runs
+and the certified radius ``rho^-1(2 sqrt(lambda1 k_s))`` sit on one axis.
 
 Initial states
 --------------
@@ -493,7 +494,7 @@ def run_roa(source: ProblemSource, engine: Engine, settings: KernelSettings, *, 
             "final_window": settings.final_window, "compiled": settings.compile,
             "radius_factor": rmap.factor,
             "radius": "s = ||y(0)|| sqrt(2 max(m_high/2, 1) / min(1, m_low)), y = [z; sqrt(P); "
-                      "sqrt(Q)] as check-gains' (35d)",
+                      "sqrt(Q)] as check-gains' 35d_set_S (the paper's set-S test)",
             "convergence": "finished, max ||z|| <= region.R_op and final-window max |e1_i| < "
                            "simulation.e1_threshold",
             "direction": "unit vector of R^12 from numpy.random.default_rng([seed, radius "
