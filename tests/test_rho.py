@@ -209,3 +209,47 @@ def test_h_ratio_bound_is_exact_for_a_linear_h_and_sound_for_a_nonlinear_one(kin
         ratio = np.linalg.norm(H, axis=0) / np.linalg.norm(Z, axis=0)
         assert ratio.max() <= bound
         assert bound <= 1.5 * (a2 + 5.0 * s), (bound, a2)
+
+
+def test_structured_starts_lie_in_the_ball_and_reach_the_linearisation():
+    """The candidates of :func:`verify.rho._structured_starts` lie in each ball of the grid
+    and in the weight balls, and on the linear vehicle (dh/dz constant in z at rest) the best
+    of them attains ||dh/dz(0)||_2 at t = 0 to first order, from samples alone."""
+    from auvsym.verify.bounds import GAINS_SIZE, _gains_block, _weight_blocks
+    from auvsym.verify.sampling import Block, Domain, sample_domain
+
+    problem = auvsym.build_problem(LINEAR)
+    settings = BoundSettings(samples=200, multistart=1)
+    ctx = BoundContext(problem, problem.gains, settings, Evaluator(compile=False))
+    c, es = problem.controller, problem.error_system
+    traj = problem.trajectories[0]
+    b = _Builder(problem, traj)
+    z = _z_syms()
+    W, V = ca.SX.sym("W", c.n_W), ca.SX.sym("V", c.n_V)
+    g = ca.SX.sym("g", GAINS_SIZE)
+    Nt = es.N_tilde_function(z[0:6], z[6:12], z[12:18], ca.reshape(W, *c.W_shape),
+                             ca.reshape(V, *c.V_shape), b.jet, g)
+    F = b.fn("rho", [z, W, V, g], Nt / ca.sqrt(ca.sumsqr(z) + 1e-300))
+    R = problem.region.R_op
+    blocks = [*b.time_blocks(), Block.ball("z", 18, R), *_weight_blocks(problem),
+              _gains_block(ctx)]
+    rng = np.random.default_rng(0)
+    cols = sample_domain(Domain(tuple(blocks)), 200, rng)
+    d = rng.normal(size=(18, 200))
+    cols[2] = d / np.linalg.norm(d, axis=0) * R * rng.random(200)  # radius uniform
+    Y = np.asarray(F.map(200)(*cols))
+    nrm = np.linalg.norm(Y, axis=0)
+    rad = np.linalg.norm(cols[2], axis=0)
+    s_grid = R * np.array([0.25, 0.5, 1.0])
+    per_ball = rh._structured_starts(ctx, b, F, cols, nrm, rad, s_grid, rng)
+    k1, alpha = float(np.min(problem.gains["k1"])), float(np.min(problem.gains["alpha"]))
+    a2 = float(np.linalg.norm(closed_form_A(k1, alpha), 2))
+    for s, cand in zip(s_grid, per_ball, strict=True):
+        assert np.all(np.linalg.norm(cand[2], axis=0) <= s)
+        assert np.all(np.linalg.norm(cand[3], axis=0) <= math.sqrt(c.W_B) * (1 + 1e-12))
+        assert np.all(np.linalg.norm(cand[4], axis=0) <= math.sqrt(c.V_B) * (1 + 1e-12))
+        assert np.all((cand[0] >= 0) & (cand[0] <= traj.horizon))
+        best = float(np.max(np.linalg.norm(np.asarray(F.map(cand[0].shape[1])(*cand)),
+                                           axis=0)))
+        # the seed at t = 0 points along the top singular vector of the closed form
+        assert best >= a2 * (1 - 1e-2), (best, a2)

@@ -61,12 +61,84 @@ RHO_NOTE = ("rho(s) >= sup ||N_tilde|| / ||z|| over ||z|| <= s, made nondecreasi
             "grid points the value at the next point up is used")
 
 
+#: Times (evenly over the sampled window) at which dh/dz(0) seeds the structured starts of
+#: :func:`estimate_rho`, besides the times of the best samples.
+SEED_TIMES = 24
+#: Fractions of a ball's radius at which the structured starts are placed.
+SEED_FRACTIONS = (1.0, 0.6, 0.3)
+#: Right-singular vectors of each seed Jacobian that give starts.
+SEED_VECTORS = 2
+
+
+def _structured_starts(ctx: BoundContext, b, F, cols, nrm, rad, s_grid, rng
+                       ) -> list[list[np.ndarray]]:
+    """Per ball radius s_j, candidate points (columns like ``cols``) where ||N_tilde|| /
+    ||z|| is likely large: z = +- f s v for the top right-singular vectors v of dh/dz (h =
+    S_dot + e2, the weight-free part) at z = 0 and at z = s v_1 (a step of the power
+    iteration inside the ball), at the times and parameters of :data:`SEED_TIMES` even times
+    and of the best samples, for the fractions :data:`SEED_FRACTIONS`; the weights those of
+    the ball's best sample. Every point lies in the ball and the weight balls (as sampled)."""
+    es = ctx.problem.error_system
+    z = _z_syms()
+    g = ca.DM(gain_vector(ctx.gains))
+    h = es.S_function(z[0:6], z[6:12], z[12:18], b.jet, g)[1] + z[6:12]
+    J = b.fn("dh_dz_seed", [z], ca.jacobian(h, z))
+    t_lo, t_hi = float(np.min(cols[0])), float(np.max(cols[0]))
+    top = np.argsort(nrm)[::-1][:8]
+    n_even = SEED_TIMES
+    ts = np.concatenate([np.linspace(t_lo, t_hi, n_even), cols[0][0, top]])
+    pick = np.concatenate([rng.integers(0, cols[1].shape[1], n_even), top])
+    ps = cols[1][:, pick]
+    k = ts.size
+
+    def top_vectors(Zs):
+        Jm = J.map(k)
+        out = np.asarray(Jm(ts[None, :], ps, Zs))  # (6, 18 k)
+        vs = []
+        for i in range(k):
+            Ji = out[:, 18 * i:18 * (i + 1)]
+            if not np.all(np.isfinite(Ji)):
+                vs.append(np.zeros((18, SEED_VECTORS)))
+                continue
+            vs.append(np.linalg.svd(Ji)[2][:SEED_VECTORS].T)
+        return np.stack(vs)  # (k, 18, SEED_VECTORS)
+
+    v0 = top_vectors(np.zeros((18, k)))
+    per_ball: list[list[np.ndarray]] = []
+    for s in s_grid:
+        inside = np.flatnonzero(rad <= s)
+        if inside.size == 0:
+            per_ball.append([])
+            continue
+        w_best = inside[int(np.argmax(nrm[inside]))]
+        v1 = top_vectors(s * v0[:, :, 0].T)
+        dirs = np.concatenate([v0, v1], axis=2)  # (k, 18, 2 SEED_VECTORS)
+        zs, idx = [], []
+        for f in SEED_FRACTIONS:
+            for sign in (1.0, -1.0):
+                for j in range(dirs.shape[2]):
+                    d = dirs[:, :, j].T  # (18, k)
+                    nd = np.maximum(np.linalg.norm(d, axis=0), 1e-300)
+                    zs.append(sign * f * s * (1 - 1e-12) * d / nd)
+                    idx.append(np.arange(k))
+        Z = np.hstack(zs)
+        ii = np.concatenate(idx)
+        m = Z.shape[1]
+        cand = [ts[None, ii], ps[:, ii], Z,
+                *[np.repeat(c[:, w_best:w_best + 1], m, axis=1) for c in cols[3:]]]
+        per_ball.append(cand)
+    return per_ball
+
+
 def estimate_rho(ctx: BoundContext, _shared: None) -> RhoEstimate:
     """rho(s) on a grid up to R_op: estimates of sup ||N_tilde|| / ||z|| (nondecreasing).
 
     One sampling pass serves every grid point: z is drawn with its radius uniform in
     [0, R_op] (so the small balls are populated too), and the sample with ||z|| <= s_j
-    count for rho(s_j); then local maximisation inside each ball from its best samples.
+    count for rho(s_j). Structured candidates join them (:func:`_structured_starts`: the
+    top singular directions of dh/dz, at the ball's radius and fractions of it); then local
+    maximisation inside each ball from its best samples and its best structured candidates.
+    Every value is attained: N_tilde evaluated at a point of the ball and the weight balls.
     """
     problem, settings, gains = ctx.problem, ctx.settings, ctx.gains
     R = problem.region.R_op
@@ -102,6 +174,8 @@ def estimate_rho(ctx: BoundContext, _shared: None) -> RhoEstimate:
         nrm = np.sqrt(np.sum(Y**2, axis=0))
         nrm = np.where(np.isfinite(nrm), nrm, -np.inf)
         per_start = max(1, settings.multistart // max(1, len(s_grid) // 2))
+        seeded = (_structured_starts(ctx, b, F, cols, nrm, rad, s_grid, rng)
+                  if settings.multistart > 0 else [[] for _ in s_grid])
         for j, s in enumerate(s_grid):
             inside = np.flatnonzero(rad <= s)
             if inside.size == 0:
@@ -110,10 +184,31 @@ def estimate_rho(ctx: BoundContext, _shared: None) -> RhoEstimate:
             dom_j = Domain((*blocks[:2], Block.ball("z", 18, s), *blocks[3:]))
             cand = float(nrm[best[0]])
             arg = [col[:, best[0]] for col in cols]
+            starts = [[col[:, i] for col in cols] for i in best]
+            if seeded[j]:
+                Ys = ctx.evaluator.evaluate(F, seeded[j])
+                ns = np.sqrt(np.sum(Ys**2, axis=0))
+                ns = np.where(np.isfinite(ns), ns, -np.inf)
+                order = np.argsort(ns)[::-1]
+                if ns[order[0]] > cand:
+                    cand = float(ns[order[0]])
+                    arg = [col[:, order[0]] for col in seeded[j]]
+                # the best few, from distinct seeds (time, parameter) where possible
+                chosen: list[int] = []
+                seen: set[float] = set()
+                for i in order:
+                    key = float(seeded[j][0][0, i])
+                    if key in seen or not np.isfinite(ns[i]):
+                        continue
+                    seen.add(key)
+                    chosen.append(int(i))
+                    if len(chosen) >= SEED_STARTS:
+                        break
+                starts += [[col[:, i] for col in seeded[j]] for i in chosen]
             if settings.multistart > 0:
                 objf = local_problem(F, dom_j, evaluator=ctx.evaluator)
-                for i in best:
-                    x = local_max(objf, dom_j, [col[:, i] for col in cols])
+                for st in starts:
+                    x = local_max(objf, dom_j, st)
                     pt = _split(x, dom_j)
                     v = float(np.linalg.norm(np.asarray(F(*pt))))
                     if np.isfinite(v) and v > cand:
@@ -123,6 +218,10 @@ def estimate_rho(ctx: BoundContext, _shared: None) -> RhoEstimate:
                 if j == len(s_grid) - 1:
                     dominant = _rho_dominant(problem, traj, gains, arg, cand)
     return RhoEstimate(s_grid, np.maximum.accumulate(vals), dominant)
+
+
+#: Local maximisations per ball started from the structured candidates.
+SEED_STARTS = 4
 
 
 def _rho_dominant(problem, traj, gains, arg, cand: float) -> str:
