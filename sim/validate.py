@@ -35,6 +35,7 @@ thruster), else ``held``.
 from __future__ import annotations
 
 import math
+from functools import partial
 
 import numpy as np
 from scipy.integrate import cumulative_trapezoid
@@ -283,18 +284,29 @@ def validate(result, series: dict, check: dict | None, *, check_source: str = ""
         tag = "" if theorem_applies else (
             f" (no prediction: {'; '.join(outside)})" if outside and verdict == "holds"
             else " (no prediction: conditions (35) fail)")
+        # where e2 slides along 0 faster than the output grid, the integrals of the sign
+        # term (int beta alpha |e2|) and of the other e2 terms are not resolved by any rule on
+        # the grid: the samples of |e2| are not its mean over a step. P and V are then only
+        # estimated, and a rise of V is no contradiction of the certificate
+        e2s = np.sign(series["e2"])
+        switching = float(np.mean(np.any(e2s[1:] != e2s[:-1], axis=1))) if t.size > 1 else 0.0
+        lyap_predicts = theorem_applies and switching <= SWITCHING_RESOLVED
+        if theorem_applies and not lyap_predicts:
+            tag = (f" (no prediction: e2 changes sign between output samples at "
+                   f"{100 * switching:.3g} % of the steps, so the sign term's integral is not "
+                   f"resolved on the output grid; a finer --output-dt resolves it)")
         quad = (f"; int L by the trapezoid rule on the output grid, error estimated at "
                 f"{quad_err:.3g} (against every second point), allowed twice over")
         rows.append(_row("P(t) = P(0) - int L >= 0", P.min(), -2 * quad_err,
                          bool(P.min() >= -2 * quad_err),
                          f"min P; P(0) = {P[0]:.4g} with the per-axis beta (check-gains' y(0) "
                          f"takes the proof's scalar beta1 = min beta){quad}{tag}",
-                         theorem_applies))
+                         lyap_predicts))
         rise = float(np.max(V - np.minimum.accumulate(V)))
         tol = V_RTOL * float(np.max(np.abs(V))) + 2 * quad_err
         rows.append(_row("V(t) of (39) non-increasing", rise, tol, bool(rise <= tol),
                          f"largest rise of V; V(0) = {V[0]:.4g}, tol = {V_RTOL:g} max|V| + "
-                         f"2 x the quadrature error {quad_err:.3g}{tag}", theorem_applies))
+                         f"2 x the quadrature error {quad_err:.3g}{tag}", lyap_predicts))
         for r in rows[-2:]:
             r["kind"] = "lyapunov"
         if theorem_applies:
@@ -401,12 +413,19 @@ def judge(rows: list[dict], theorem_applies: bool) -> tuple[str, list[str], list
             continue
         kind = r.get("kind")
         if kind in ("convergence", "region", "lyapunov"):
-            if theorem_applies:
+            # a row may predict less than the run's certificate covers (P, V unresolved)
+            if theorem_applies and r.get("predicted_by_theorem", True):
                 failures.append(_fmt_row(r))
         elif kind == "bound":
             if r.get("method") in ("bound", "exact"):
                 (unchecked if r.get("applies") is False else failures).append(_fmt_row(r))
     return ("failed" if failures else "held"), failures, unchecked
+
+
+#: The P(t) and V(t) rows are predictions only when e2 changes sign between consecutive
+#: output samples at no more than this fraction of the steps (else the sign term's integral
+#: is not resolved on the output grid).
+SWITCHING_RESOLVED = 0.01
 
 
 def _lyapunov(prob, cl, series, beta2: float):
@@ -435,25 +454,35 @@ def _lyapunov(prob, cl, series, beta2: float):
 
     N_B1 = -wsv(Wi[None], Vh) - wsv(Wh, Vt)
     N_B2 = wsv(Wh, Vt) + wsv(Wt, Vh)
-    e2_dot = r - alpha * e2
-    # L = L_c - sum_i beta_i r_i sgn(e2_i) with L_c continuous. The sign term jumps as e2
-    # chatters, faster than any output grid resolves, so it is integrated by parts instead:
-    # r_i = e2_dot_i + alpha_i e2_i and d|e2_i|/dt = sgn(e2_i) e2_dot_i (a.e., e2 absolutely
-    # continuous), so int_0^t beta_i r_i sgn(e2_i) = beta_i (|e2_i(t)| - |e2_i(0)|)
-    # + int_0^t beta_i alpha_i |e2_i|: every integrand left is continuous (r is: tau is
-    # continuous, only v_dot jumps), and the trapezoid rule on the output grid converges.
-    L_c = np.sum(r * (N_B1 + N_d), 1) + np.sum(e2_dot * N_B2, 1) - beta2 * np.sum(e2**2, 1)
+    # L = r^T (N_B1 + N_d) + e2_dot^T N_B2 - beta2 ||e2||^2 - sum_i beta_i r_i sgn(e2_i). r and
+    # e2_dot chatter with the sign term, faster than any output grid resolves, so every term
+    # that multiplies them is integrated by parts, on e2 (absolutely continuous, its samples
+    # exact): with r = e2_dot + alpha e2,
+    #   int r^T X = [e2^T X]_0^t - int e2^T X_dot + int (alpha e2)^T X   (X = N_B1 + N_d),
+    #   int e2_dot^T Y = [e2^T Y]_0^t - int e2^T Y_dot                     (Y = N_B2),
+    #   int beta_i r_i sgn(e2_i) = beta_i (|e2_i(t)| - |e2_i(0)|) + int beta_i alpha_i |e2_i|
+    # (d|e2_i|/dt = sgn(e2_i) e2_dot_i a.e.). X and Y are smooth along the run (the weights,
+    # the trajectory and N_d are), their derivatives taken on the grid (second order), so every
+    # integrand left is continuous and the trapezoid rule on the output grid converges.
+    X, Y = N_B1 + N_d, N_B2
     abs_e2 = np.abs(e2)
-    sign_part = np.sum(beta1 * (abs_e2 - abs_e2[0]), 1) + \
-        cumulative_trapezoid(np.sum(beta1 * alpha * abs_e2, 1), t, initial=0.0)
+
+    def integral_of_L(idx):
+        tt, ee, xx, yy, aa = t[idx], e2[idx], X[idx], Y[idx], abs_e2[idx]
+        xd = np.gradient(xx, tt, axis=0) if tt.size > 1 else np.zeros_like(xx)
+        yd = np.gradient(yy, tt, axis=0) if tt.size > 1 else np.zeros_like(yy)
+        ct = partial(cumulative_trapezoid, x=tt, initial=0.0)
+        r_x = np.sum(ee * xx, 1) - ee[0] @ xx[0] - ct(np.sum(ee * xd, 1)) + \
+            ct(np.sum(alpha * ee * xx, 1))
+        e2d_y = np.sum(ee * yy, 1) - ee[0] @ yy[0] - ct(np.sum(ee * yd, 1))
+        sign = np.sum(beta1 * (aa - aa[0]), 1) + ct(np.sum(beta1 * alpha * aa, 1))
+        return r_x + e2d_y - beta2 * ct(np.sum(ee**2, 1)) - sign
+
     P0 = float(np.sum(beta1 * np.abs(e2[0])) - e2[0] @ (N_d[0] + N_B[0]))
-    P = P0 - cumulative_trapezoid(L_c, t, initial=0.0) + sign_part
-    # the quadrature's error, estimated by the same rule on every second output point: L_c
-    # varies on the time scale of the chattering, which no output grid resolves
+    P = P0 - integral_of_L(slice(None))
+    # the quadrature's error, estimated by the same rule on every second output point
     h2 = slice(0, None, 2)
-    P_2h = P0 - cumulative_trapezoid(L_c[h2], t[h2], initial=0.0) + \
-        np.sum(beta1 * (abs_e2[h2] - abs_e2[0]), 1) + \
-        cumulative_trapezoid(np.sum(beta1 * alpha * abs_e2[h2], 1), t[h2], initial=0.0)
+    P_2h = P0 - integral_of_L(h2)
     quad_err = float(np.max(np.abs(P[h2] - P_2h))) if t.size > 2 else 0.0
     G1i = np.linalg.inv(c.Gamma1)
     G2i = np.linalg.inv(c.Gamma2)

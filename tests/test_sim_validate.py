@@ -86,7 +86,14 @@ def test_generous_figures_hold_and_P_is_computed(run):
     by = {r["check"]: r for r in table["rows"]}
     assert by["sup ||N_d|| <= zeta1"]["holds"] is True
     p_row = by["P(t) = P(0) - int L >= 0"]
-    assert p_row["realized"] is not None and p_row["predicted_by_theorem"] is True
+    # P and V predict only where the output grid resolves the sign term: e2 changing sign
+    # between samples at more than 1 % of the steps means it slides on a finer scale
+    s = np.sign(series["e2"])
+    switching = float(np.mean(np.any(s[1:] != s[:-1], axis=1)))
+    assert p_row["realized"] is not None
+    assert p_row["predicted_by_theorem"] is (switching <= validate.SWITCHING_RESOLVED)
+    if switching > validate.SWITCHING_RESOLVED:
+        assert "not resolved on the output grid" in p_row["note"]
     assert table["ideal_weight_fit_rms"] is not None
     assert table["verdict"] == "holds"
     # a `holds` that is not certain (it rests on estimates) predicts nothing

@@ -219,8 +219,12 @@ def check(problem, bounds, decide_on: str = "euclidean") -> Verdict:
                 rhs_estimate=est(z1) + est(z2) + (est(z3) + est(z4)) / am)
     # (35b): a choice: beta2 just above zeta5
     beta2 = z5.value * BETA2_MARGIN
+    # certain only when zeta5 is a certified bound for every t >= 0: above an estimate, or a
+    # bound over [0, T] only (a zeta5 that grows with T), beta2 may still be below the true sup
     c_b = Condition("35b", "beta2 > zeta5 (beta2 is ours to choose)", beta2, z5.value, True,
-                    True, f"zeta5: {z5.method}", f"beta2 chosen as zeta5 * {BETA2_MARGIN}")
+                    z5.certified, f"zeta5: {z5.method}" + (
+                        "" if z5.t_domain == ALL_TIME else f" on t in {z5.t_domain} only"),
+                    f"beta2 chosen as zeta5 * {BETA2_MARGIN}")
     # (35c) corrected, at the k_B that maximises lambda1
     kB, lam1 = best_split(k1m, am, beta2, jb.value)
     lenient = jb.value**2 / (4 * k1m)
