@@ -1,10 +1,11 @@
-# The BlueROV2 Heavy repositioning slowly from rest: the case where Theorem 2 can certify a
-# config. The vehicle starts on the trajectory (e1(0) = 0) at rest, and the trajectory starts
-# at rest too (eta_d_dot(0) = eta_d_ddot(0) = 0: every component is a (1 - cos)^2 shape), so
-# e2(0) = 0 and ||y(0)|| is made of r(0) (the vehicle's net buoyancy) and Q(0) only.
-# `auvsym design examples/bluerov2_station.yaml --write-config OUT` searches the gains, the
-# adaptation gains, the weight radii and the region (docs/theorem-in-practice.md); its answer is
-# examples/bluerov2_station_certified.yaml. The gains below are a starting point, not certified.
+# The BlueROV2 Heavy repositioning slowly from rest. The vehicle starts on the trajectory
+# (e1(0) = 0) at rest, and the trajectory starts at rest too (eta_d_dot(0) = eta_d_ddot(0) = 0:
+# every component is a (1 - cos)^2 shape), so e2(0) = 0 and ||y(0)|| is made of r(0) (the
+# vehicle's net buoyancy) and Q(0) only. `auvsym design examples/bluerov2_station.yaml
+# --write-config OUT` searches the gains, the adaptation gains, the weight radii and the region
+# (docs/theorem-in-practice.md). With zeta3 on the closed-loop r_dot (the paper's disturbance
+# depends on nu) it finds no certified config today: docs/theorem-in-practice.md says why. The
+# gains below are a starting point, not certified.
 vehicle: bluerov2_heavy
 
 trajectories:

@@ -25,7 +25,7 @@ import auvsym
 
 ROOT = Path(__file__).resolve().parents[1]
 LINEAR = ROOT / "examples" / "linear_hold_certified.yaml"
-BLUEROV = ROOT / "examples" / "bluerov2_station_certified.yaml"
+BLUEROV = ROOT / "examples" / "bluerov2_station.yaml"
 POINTS = 2000
 
 

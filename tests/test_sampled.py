@@ -25,7 +25,9 @@ from auvsym import config as cfgmod
 
 ROOT = Path(__file__).resolve().parents[1]
 LINEAR = ROOT / "examples" / "linear_hold.yaml"
-CERTIFIED = ROOT / "examples" / "linear_hold_certified.yaml"
+#: a certified config whose sampled-loop condition fails at low rates (5 Hz): the certified
+#: file of 2026-12-15 (k_s = 30.76), kept as test data
+CERTIFIED = ROOT / "tests" / "data" / "linear_hold_ks30_certified.yaml"
 TOY = ROOT / "examples" / "vehicles" / "toy_linear.yaml"
 
 
@@ -36,7 +38,7 @@ def _cache(tmp_path_factory, monkeypatch):
 
 @pytest.fixture(scope="module")
 def certified_check(tmp_path_factory):
-    """The real `auvsym check-gains --json` of examples/linear_hold_certified.yaml."""
+    """The real `auvsym check-gains --json` of CERTIFIED."""
     from auvsym.cli.main import main
 
     path = tmp_path_factory.mktemp("check") / "check.json"
@@ -135,7 +137,7 @@ def test_check_gains_reports_the_section(certified_check):
 
 
 def _certified_copy(tmp_path: Path, **simulation) -> Path:
-    """examples/linear_hold_certified.yaml in tmp_path (its vehicle file beside it, so the
+    """CERTIFIED in tmp_path (its vehicle file beside it, so the
     check-gains JSON of the original still matches) with `simulation` entries replaced."""
     (tmp_path / "vehicles").mkdir(parents=True, exist_ok=True)
     shutil.copy(TOY, tmp_path / "vehicles" / TOY.name)
