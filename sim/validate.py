@@ -35,6 +35,7 @@ thruster), else ``held``.
 from __future__ import annotations
 
 import math
+import re
 from functools import partial
 
 import numpy as np
@@ -124,15 +125,27 @@ def _norms(a: np.ndarray) -> np.ndarray:
     return np.abs(a) if a.ndim == 1 else np.linalg.norm(a, axis=1)
 
 
+def _domain_end(t_domain) -> float | None:
+    """The last time a figure holds for: T of "[0, T]" (the smallest T of a joint domain
+    "[0, T1] and [0, T2]"), None for "t >= 0" or an older JSON without t_domain."""
+    if not t_domain or t_domain == "t >= 0":
+        return None
+    ends = re.findall(r"\[0, ([^\]]+)\]", str(t_domain))
+    try:
+        return min(float(e) for e in ends) if ends else None
+    except ValueError:
+        return None
+
+
 def _hook_row(key: str, fig: dict, bounds: dict, series: dict, warnings: list[str],
               inside: np.ndarray | None = None) -> dict:
     """The row of one figure from its validation hook (``auvsym.verify.registry.Validation``
     as data: signal, statistic, label, params).
 
-    ``inside``: per output sample, whether the run was in the operating region there (None:
-    everywhere). A figure bounds its function over the region, so the samples inside are
-    compared with it; when only samples outside the region exceed it, the row is not
-    applicable (never a violated bound)."""
+    ``inside``: per output sample, whether the run was in the operating region (and in the
+    figure's time domain) there (None: everywhere). A figure bounds its function over the
+    region, so the samples inside are compared with it; when only samples outside the region
+    exceed it, the row is not applicable (never a violated bound)."""
     hook = fig["validation"]
     label, signal = hook.get("label") or key, hook.get("signal")
     statistic, params = hook.get("statistic"), hook.get("params") or {}
@@ -253,8 +266,13 @@ def validate(result, series: dict, check: dict | None, *, check_source: str = ""
     # every check-gains figure that carries a validation hook, in the result's order
     hooked = [(k, f) for k, f in bounds.items() if isinstance(f, dict) and f.get("validation")]
     for key, fig in hooked:
-        rows.append({**_hook_row(key, fig, bounds, series, warnings,
-                                 None if region_ok else inside), "kind": "bound"})
+        # a figure over [0, T] only (its t_domain) says nothing about the run after T
+        end = _domain_end(fig.get("t_domain"))
+        mask = None if region_ok else inside
+        if end is not None and float(series["t"][-1]) > end:
+            mask = (series["t"] <= end) & (np.ones_like(zn, dtype=bool) if mask is None
+                                            else mask)
+        rows.append({**_hook_row(key, fig, bounds, series, warnings, mask), "kind": "bound"})
     if check is None or not hooked:
         why = (f"no check-gains results ({check_source or 'none'})" if check is None else
                "the check-gains results carry no validation hooks (bounds.<figure>.validation; "

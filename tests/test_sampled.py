@@ -167,6 +167,24 @@ def test_a_certified_figure_below_the_run_exits_5_naming_it(run_cli, tmp_path, c
     assert "BOUND VIOLATED" in proc.stdout
 
 
+def test_a_figure_over_0_T_is_not_held_to_the_run_after_T(run_cli, tmp_path, certified_check):
+    """The same lowered zeta1 as a figure over [0, 1e-9] only (its t_domain): the run's N_d
+    exceeds it only after that, where the figure says nothing, so no contradiction (exit 0);
+    the same value marked for every t >= 0 is one (exit 5, the test above)."""
+    d = json.loads(certified_check.read_text())
+    z1 = d["bounds"]["zeta1"]
+    z1["value"] = 0.5 * z1["value"]
+    z1["t_domain"] = "[0, 1e-09]"
+    short = tmp_path / "short.json"
+    short.write_text(json.dumps(d))
+    out = tmp_path / "run"
+    proc = run_cli("simulate", CERTIFIED, "--out", out, "--check-json", short, "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert not any("zeta1" in f for f in s["failures"])
+    assert "BOUND VIOLATED" not in proc.stdout
+
+
 def test_a_not_applicable_row_never_says_bound_violated(tmp_path, certified_check):
     """Outside the region the figures do not apply: a realized value above a certified figure
     is listed as not applicable, never as a violated bound, and is no failure."""
