@@ -12,7 +12,7 @@ from auvsym.verify import bounds as bd
 from auvsym.verify import check_gains
 from auvsym.verify.bounds import BoundContext, BoundSettings
 from auvsym.verify.figures import ALL_TIME
-from auvsym.verify.lift import N_MAX, lift_time
+from auvsym.verify.lift import N_MAX, lift_time, lifts
 from auvsym.verify.sampling import Evaluator
 
 from auvsym import build_problem
@@ -70,8 +70,11 @@ def test_lift_reproduces_the_function_at_every_time():
 def test_lift_keeps_time_that_is_not_in_a_sinusoid():
     t = ca.SX.sym("t")
     for ex in (ca.sin(t / 10) + t / 20, ca.exp(-t), ca.sin(t**2)):
-        lifted = lift_time(ca.Function("F", [t], [ex]))
+        F = ca.Function("F", [t], [ex])
+        lifted = lift_time(F)
         assert not lifted.all_time and lifted.function is None
+        assert not lifts(F)  # the first pass alone says the same
+    assert lifts(ca.Function("G", [t], [ca.sin(t / 10) * ca.cos(t / 4)]))
 
 
 # ---------------------------------------------------------------------- all-time figures

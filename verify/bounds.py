@@ -392,7 +392,7 @@ def trajectory_sups(ctx: BoundContext) -> TrajectorySups:
         series = {f"eta_d^({k})": jet[:, k] for k in range(5)}
         series["gamma_d"] = nn.gamma_d(jet)
         series["gamma_d_dot"] = nn.gamma_d_dot(jet)
-        series["gamma_d_ddot"] = ca.vertcat(0, jet[:, 2], jet[:, 3], jet[:, 4])
+        series["gamma_d_ddot"] = nn.gamma_d_ddot(jet)
         fns = {name: b.fn(name, [], ex) for name, ex in series.items()}
         blocks = b.time_blocks()
         # every map and local objective of this trajectory, compiled side by side

@@ -30,7 +30,7 @@ from typing import NamedTuple
 import casadi as ca
 from auvsym.verify.figures import ALL_TIME
 
-__all__ = ["N_MAX", "ALL_TIME", "AngleGroup", "Lifted", "lift_time", "orbit_period",
+__all__ = ["N_MAX", "ALL_TIME", "AngleGroup", "Lifted", "lift_time", "lifts", "orbit_period",
            "horizon_domain"]
 
 #: The largest harmonic number |n| of a shared-angle group: a larger one would make the
@@ -146,6 +146,14 @@ def _analyse(F: ca.Function, t_index: int) -> tuple[list[float], bool, bool]:
             continue
         info[outs[0]] = _propagate(op, a, b)
     return freqs, parametric, remains
+
+
+def lifts(F: ca.Function, t_index: int = 0) -> bool:
+    """Whether :func:`lift_time` would eliminate t from F (its first pass only, without
+    rebuilding the graph)."""
+    if not F.is_a("SXFunction"):
+        F = F.expand()
+    return not _analyse(F, t_index)[2]
 
 
 def orbit_period(F: ca.Function, t_index: int = 0) -> float | None:

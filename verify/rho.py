@@ -290,7 +290,7 @@ def _rho_parts(ctx: BoundContext, traj, s_grid) -> RhoBoundParts:
     h = S_dot + z[6:12]
     # every t >= 0 when h's sinusoids of t lift to angles (then every derivative of h in z
     # lifts too: each enclosure below refuses to fall back to [0, T] on its own)
-    all_time = lift.lift_time(b.fn("h", [z], h), 0).all_time
+    all_time = lift.lifts(b.fn("h", [z], h), 0)
     lips, how_h = _h_ratio_bounds(b, z, h, s_grid, all_time)
     gd, gdd = nn.gamma_d(b.jet), nn.gamma_d_dot(b.jet)
     tb = b.time_blocks()

@@ -136,7 +136,7 @@ def estimate(ctx, b, name: str, salt: int) -> SupEstimate:
     # the closed forms bound these figures through sup ||gamma_d^(k)|| (zeta5 also through
     # sup ||gamma_d||): where those hold for every t >= 0, sample time past the horizon too
     jet = b.jet
-    parts = [nn.gamma_d_dot(jet), ca.vertcat(0, jet[:, 2], jet[:, 3], jet[:, 4])]
+    parts = [nn.gamma_d_dot(jet), nn.gamma_d_ddot(jet)]
     if name == "zeta5":
         parts.append(nn.gamma_d(jet))
     blocks = estimate_window(b.fn("gammas", [], ca.vertcat(*parts)), blocks)

@@ -23,6 +23,7 @@ __all__ = [
     "sigma_prime",
     "gamma_d",
     "gamma_d_dot",
+    "gamma_d_ddot",
     "fd_hat",
     "project",
     "W_hat_dot",
@@ -66,6 +67,12 @@ def gamma_d(jet):
 def gamma_d_dot(jet):
     """Time derivative of (16): ``[0, eta_d_dot, eta_d_ddot, eta_d_dddot]``; jet (6, >= 4)."""
     return ca.vertcat(0, jet[:, 1], jet[:, 2], jet[:, 3])
+
+
+def gamma_d_ddot(jet):
+    """Second time derivative of (16): ``[0, eta_d_ddot, eta_d_dddot, eta_d_ddddot]``; jet
+    (6, 5)."""
+    return ca.vertcat(0, jet[:, 2], jet[:, 3], jet[:, 4])
 
 
 def fd_hat(W_hat, V_hat, gamma):
