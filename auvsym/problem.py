@@ -17,6 +17,7 @@ import numpy as np
 
 from auvsym import config as cfgmod
 from auvsym.analysis.error_system import ErrorSystem
+from auvsym.analysis.proof import RiseAnalysis
 from auvsym.closed_loop import ClosedLoop
 from auvsym.control import Controller, RiseNN, controller_factory
 from auvsym.control.rise_nn import GAINS, gain_vector
@@ -103,11 +104,6 @@ class Problem:
         self.cos_min = config.region.cos_min
         self._loops: dict[int, ClosedLoop] = {}
 
-    @property
-    def is_rise_nn(self) -> bool:
-        """The controller is the paper's RISE + NN law (the one Theorem 2 is about)."""
-        return isinstance(self.controller, RiseNN)
-
     def _rise(self, what: str) -> RiseNN:
         c = self.controller
         if not isinstance(c, RiseNN):
@@ -118,6 +114,25 @@ class Problem:
     @cached_property
     def error_system(self) -> ErrorSystem:
         return ErrorSystem(self.plant, self._rise("the error system"))
+
+    @cached_property
+    def analysis(self) -> RiseAnalysis | None:
+        """Theorem 2's proof quantities of this problem's loops (r, z, P(0), Q(0), y(0),
+        V(0): :class:`~auvsym.analysis.proof.RiseAnalysis`), None for a controller without
+        a proof."""
+        c = self.controller
+        if not isinstance(c, RiseNN):
+            return None
+        return RiseAnalysis(self.error_system, c, self.vehicle.M)
+
+    def require_analysis(self, what: str) -> RiseAnalysis:
+        """:attr:`analysis`, or a ConfigError saying that ``what`` needs the proof's
+        controller."""
+        self._rise(what)
+        an = self.analysis
+        if an is None:  # not reached: _rise raised
+            raise ConfigError(f"{what}: no proof quantities for this controller")
+        return an
 
     @property
     def gains(self) -> dict[str, np.ndarray]:
@@ -149,26 +164,15 @@ class Problem:
         return np.asarray(self.config.initial_state.nu, float)
 
     def initial_errors(self, index: int = 0) -> dict[str, np.ndarray]:
-        """e1(0), e2(0), r(0) and nu_d(0) for trajectory ``index`` at its nominal parameters.
-
-        r(0) = e2_dot(0) + alpha e2(0) uses nu_dot(0) from the plant with tau(0) = f_d_hat(0)
-        (mu(0) = 0 since v(0) = 0 and e2 - e2(0) = 0).
-        """
-        traj = self.trajectories[index]
-        jet = np.asarray(traj.jet_function(0.0, traj.nominal_vector))
-        es = self.error_system
-        e1 = jet[:, 0] - self.eta0
-        e2 = self.e2_0(index)
-        nu_d = e2 + self.nu0
-        loop = self.closed_loop(index)
-        x0 = self.initial_state(index)
-        x_dot = np.asarray(loop.ode_function(0.0, x0, self.parameter_vector(index))[0]).ravel()
-        nu_dot0 = loop.state_layout.get(x_dot, "plant.nu")
-        nu_d_dot = es.nu_d_function(e1, e2, jet, self.gain_vector)[1]
-        e2_dot = np.asarray(nu_d_dot).ravel() - nu_dot0
-        r = e2_dot + self.gains["alpha"] * e2
-        return {"e1": e1, "e2": e2, "r": r, "nu_d": nu_d,
-                "z_norm": float(np.linalg.norm(np.concatenate([e1, e2, r])))}
+        """e1(0), e2(0), r(0) and nu_d(0) for trajectory ``index`` at its nominal parameters
+        (:meth:`~auvsym.analysis.proof.RiseAnalysis.initial_function`: r(0) = e2_dot(0) +
+        alpha e2(0) with nu_dot(0) from the plant at tau(0) = f_d_hat(0))."""
+        an = self.require_analysis("the initial errors")
+        self.e2_0(index)  # the pitch of the initial state, checked with its message
+        v = an.initial_values(self.closed_loop(index), index, self.eta0, self.nu0,
+                              self.gain_vector, 0.0, 0.0, 0.0)
+        return {"e1": v["e1"], "e2": v["e2"], "r": v["r"], "nu_d": v["e2"] + self.nu0,
+                "z_norm": v["z_norm"]}
 
     def e2_0(self, index: int = 0) -> np.ndarray:
         """e2(0) = J(eta(0))^-1 (k1 e1(0) + eta_d_dot(0)) - nu(0), captured by (19)."""
@@ -217,7 +221,8 @@ class Problem:
         another vehicle model (a model-error copy: the disturbance, current and allocation rule
         stay the config's; the controller keeps whatever model it was built with)."""
         out = copy.copy(self)
-        out.__dict__.pop("error_system", None)  # cached for the original plant and controller
+        for cached in ("error_system", "analysis"):  # for the original plant and controller
+            out.__dict__.pop(cached, None)
         out.controller = controller
         out._loops = {}
         if plant_vehicle is not None:

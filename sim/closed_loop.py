@@ -65,11 +65,11 @@ class ClosedLoop(_CoreLoop):
             u_cmd, u = self.plant.thrust(tau)
             names += ["u_command", "u", "tau_applied"]
             outs += [u_cmd, u, self.plant.applied(tau)]
-        if self.problem.is_rise_nn:
-            es = self.problem.error_system
-            gains, _ = self.controller.split_parameters(p_c)
-            nu_d_dot = es.nu_d_function(e1, e2, jet, gains.p)[1]
-            r = nu_d_dot - nu_dot + gains.alpha * e2
+        an = self.problem.analysis
+        if an is not None:
+            es = an.error_system
+            sg = an.signals(self, t, x, p, law=(tau, None, e1, e2), x_dot=x_dot)
+            r, gains = sg.r, sg.gains
             r_dot = ca.jtimes(r, x, x_dot) + ca.jacobian(r, t)
             N_d, N_d_dot = es.N_d_function(t, e1, e2, r, r_dot, jet, gains.p)[0:2]
             W, V, _ = self.controller.unpack_state(x_c)

@@ -13,13 +13,12 @@ Two parts:
 
 :class:`Kernel`
     One closed-loop run reduced to what a Monte Carlo verdict needs: success, max ||z(t)||
-    (z = [e1; e2; r], r along the continuous law as ``sim.closed_loop`` diagnostics compute
-    it), the final-window max |e1_i| per axis and the RMS of e1. Continuous mode integrates the
-    compiled ODE with CVODES (Adams, retried with BDF when Adams fails, as
-    :func:`auvsym.sim.integrate.simulate` does); sampled mode runs the compiled sample step
-    folded over an output interval. The integrator object, the compiled ODE and a compiled
-    statistics function are built once per kernel and reused for every run; nothing but two
-    vectors (x(0), p) changes between runs.
+    (z = [e1; e2; r], r from the problem's proof quantities as ``sim.closed_loop``
+    diagnostics take it), the final-window max |e1_i| per axis and the RMS of e1. The run is
+    the one simulator's (:class:`auvsym.sim.simulator.Simulator`: CVODES, Adams retried with
+    BDF when Adams fails, or the compiled sample step), built once per kernel with a compiled
+    statistics function and reused for every run; nothing but two vectors (x(0), p) changes
+    between runs.
 
 Workers and compiled code
 -------------------------
@@ -50,13 +49,13 @@ import time
 import traceback
 import uuid
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import casadi as ca
 import numpy as np
-from auvsym.sim.integrate import BufferedCall
+from auvsym.sim.simulator import BufferedCall, Simulator, resolve_settings
 
 from auvsym.errors import ConfigError, UsageError
 
@@ -72,15 +71,6 @@ __all__ = [
     "kernel_for",
     "run_initial_state",
 ]
-
-#: CVODES methods (as :data:`auvsym.sim.integrate.METHODS`).
-_METHODS = {
-    "adams": {"linear_multistep_method": "adams", "nonlinear_solver_iteration": "functional"},
-    "bdf": {"linear_multistep_method": "bdf", "nonlinear_solver_iteration": "newton"},
-}
-#: Simulated seconds per integrator call.
-SEGMENT_SECONDS = 10.0
-
 
 # ---------------------------------------------------------------------- engine
 @dataclass(frozen=True)
@@ -429,56 +419,47 @@ def kernel_for(source: ProblemSource, settings: KernelSettings) -> Kernel:
 # ---------------------------------------------------------------------- kernel
 @dataclass(frozen=True)
 class KernelSettings:
-    """How the kernel integrates (hashable: part of the memo key).
-
-    ``mode`` continuous (CVODES on the compiled ODE) or sampled (the compiled sample step);
-    ``method`` adams / bdf / None (adams, retried with bdf on failure); the rest as
-    :func:`auvsym.sim.integrate.simulate`, except ``max_num_steps`` (SUNDIALS steps per
-    output interval): 10000 here against simulate's 100000, so a run the integrator cannot
-    finish (a stiff loop under Adams, a loop that blows up) fails in about a tenth of the time;
-    the paper's run takes fewer than one step per output interval. ``final_window`` and
-    ``e1_threshold`` define the convergence statistic.
+    """How the kernel runs (hashable: part of the memo key): ``simulation``, the config's
+    ``simulation`` section with the run's overrides and its horizon resolved (a
+    ``SimulationConfig``, :func:`~auvsym.sim.simulator.resolve_settings`), and what that
+    section does not hold: the trajectory ``index``, RK4 ``substeps`` of the sampled plant,
+    ``compile``, and ``max_num_steps`` (SUNDIALS steps per output interval): 10000 here
+    against simulate's 100000, so a run the integrator cannot finish (a stiff loop under Adams,
+    a loop that blows up) fails in about a tenth of the time; the paper's run takes fewer than
+    one step per output interval. The section's fields read through (``settings.mode``,
+    ``settings.horizon``, ...).
     """
 
+    simulation: Any
     index: int = 0
-    mode: str = "continuous"
-    method: str | None = None
-    rtol: float = 1e-6
-    atol: float = 1e-8
-    horizon: float = 100.0
-    output_dt: float = 0.05
-    rate: float = 1000.0
     substeps: int = 1
     compile: bool = True
     max_num_steps: int = 10000
-    final_window: float = 0.1
-    e1_threshold: float = 1e-3
+
+    def _key(self) -> tuple:
+        return (self.simulation.model_dump_json(), self.index, self.substeps, self.compile,
+                self.max_num_steps)
+
+    def __hash__(self) -> int:
+        return hash(self._key())
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, KernelSettings) and self._key() == other._key()
+
+    def __getattr__(self, name: str) -> Any:
+        if name.startswith("_") or name == "simulation":
+            raise AttributeError(name)
+        return getattr(self.simulation, name)
 
     @classmethod
     def resolve(cls, problem: Any, index: int = 0, **overrides: Any) -> KernelSettings:
-        """The config's ``simulation`` section with ``overrides`` (None keeps the config's)."""
-        sc = problem.simulation
-        if not 0 <= index < len(problem.trajectories):
-            raise ConfigError(f"--trajectory: index {index} out of range; the config has "
-                              f"{len(problem.trajectories)} trajectories")
-        traj = problem.trajectories[index]
-        base = cls(index=index, mode=sc.mode, method=sc.method, rtol=sc.rtol, atol=sc.atol,
-                   horizon=float(sc.horizon if sc.horizon is not None else traj.horizon),
-                   output_dt=sc.output_dt, rate=sc.rate, final_window=sc.final_window,
-                   e1_threshold=sc.e1_threshold)
-        out = replace(base, **{k: v for k, v in overrides.items() if v is not None})
-        for name in ("horizon", "output_dt", "rtol", "atol", "rate"):
-            val = float(getattr(out, name))
-            if not (val > 0 and math.isfinite(val)):
-                raise ConfigError(f"simulation.{name}: must be positive and finite; "
-                                  f"received {val}")
-        if out.mode not in ("continuous", "sampled"):
-            raise ConfigError(f"simulation.mode: expected continuous or sampled; received "
-                              f"`{out.mode}`")
-        if out.method not in (None, *_METHODS):
-            raise ConfigError(f"simulation.method: expected adams or bdf; received "
-                              f"`{out.method}`")
-        return out
+        """The config's ``simulation`` section with ``overrides`` (None keeps the config's);
+        ``substeps``, ``compile`` and ``max_num_steps`` are the kernel's own."""
+        own = {k: overrides.pop(k) for k in ("substeps", "compile", "max_num_steps")
+               if overrides.get(k) is not None}
+        for k in ("substeps", "compile", "max_num_steps"):
+            overrides.pop(k, None)
+        return cls(resolve_settings(problem, index, **overrides), index, **own)
 
 
 @dataclass
@@ -543,10 +524,10 @@ class Kernel:
 
     Notes
     -----
-    Build cost (once): the compiled ODE (or sampled segment) and the statistics function from
-    the compile cache, and the integrator object. Per run: the integrator over the horizon in
-    10 s segments on the output grid, then one call of the statistics function mapped over
-    every output (e1 and ||z|| at each output time).
+    Build cost (once): the :class:`~auvsym.sim.simulator.Simulator` (compiled ODE or sampled
+    segment, integrator objects) and the statistics function from the compile cache. Per run:
+    the simulator over the horizon in 10 s segments on the output grid, then one call of the
+    statistics function mapped over every output (e1 and ||z|| at each output time).
     """
 
     def __init__(self, problem: Any, settings: KernelSettings):
@@ -560,73 +541,34 @@ class Kernel:
         self.x_c0 = np.asarray(problem.controller.initial_state(), float).reshape(-1)
         stats_fn = self._stats_function()
         lib = codegen.compile_functions([stats_fn], "auvsym_mc_stats", compile=s.compile)
-        self.compiled = lib.compiled
         self._stats_single = lib["mc_stats"]
-        self._integrators: dict[str, BufferedCall] = {}
-        if s.mode == "continuous":
-            self.n_out = max(1, int(round(s.horizon / s.output_dt)))
-            self.dt = s.horizon / self.n_out
-            self.k_seg = max(1, min(self.n_out, int(round(SEGMENT_SECONDS / self.dt))))
-            f = loop.ode
-            self._ode_lib = codegen.compile_functions([f, f.forward(1)], "auvsym_cl_ode",
-                                                      compile=s.compile, load_names=["cl_ode"],
-                                                      hot=True)
-            self.compiled = self.compiled and self._ode_lib.compiled
-            self._integrator(s.method or "adams")
-            self.t = self.dt * np.arange(self.n_out + 1)
-        else:
-            n_samples = max(1, int(round(s.horizon * s.rate)))
-            self.per_out = max(1, int(round(s.output_dt * s.rate)))
-            self.n_out = math.ceil(n_samples / self.per_out)
-            self.dt = self.per_out / s.rate
-            self.k_seg = max(1, min(self.n_out, int(round(SEGMENT_SECONDS / self.dt))))
-            step = loop.sample_step(s.rate, s.substeps)
-            seg = step.fold(self.per_out).mapaccum("cl_seg", self.k_seg)
-            seg = ca.Function("cl_seg", seg.mx_in(), seg.call(seg.mx_in()), ["xk"], ["xk_out"])
-            slib = codegen.compile_functions([seg], "auvsym_cl_sampled", compile=s.compile,
-                                             hot=True)
-            self.compiled = self.compiled and slib.compiled
-            self._seg = BufferedCall(slib["cl_seg"])
-            self.t = self.dt * np.arange(self.n_out + 1)
+        self.simulator = Simulator(problem, s.index, s.simulation, loop=loop,
+                                   compile=s.compile, substeps=s.substeps,
+                                   max_num_steps=s.max_num_steps)
+        self.compiled = lib.compiled and self.simulator.compiled
+        self.n_out, self.dt = self.simulator.n_out, self.simulator.dt
+        self.t = self.simulator.t_grid
         n = self.n_out + 1
         self._stats = BufferedCall(self._stats_single.map("mc_stats_map", "serial", n, [2], []))
 
     # -------------------------------------------------------------- build
     def _stats_function(self) -> ca.Function:
-        """``mc_stats``: (t, x, p) -> (e1 (6), z_norm): e1, e2 from the controller's law,
-        r = nu_d_dot - nu_dot + alpha e2 along the continuous loop (as the diagnostics)."""
+        """``mc_stats``: (t, x, p) -> (e1 (6), z_norm): e1, e2 from the controller's law, r
+        from the problem's proof quantities (:meth:`RiseAnalysis.signals
+        <auvsym.analysis.proof.RiseAnalysis.signals>`, as the diagnostics)."""
         loop, pb = self.loop, self.problem
         t, x, p = loop.symbols()
         eta, nu, x_c, _, p_c = loop.split(x, p)
         jet = loop.jet(t, p)
         _, _, e1, e2 = loop.controller.law()(eta, nu, jet, x_c, p_c)
-        if pb.is_rise_nn:
-            x_dot = loop.ode(t, x, p)
-            nu_dot = loop.state_layout.get(x_dot, "plant.nu")
-            gains, _ = loop.controller.split_parameters(p_c)
-            nu_d_dot = pb.error_system.nu_d_function(e1, e2, jet, gains.p)[1]
-            r = nu_d_dot - nu_dot + gains.alpha * e2
+        an = pb.analysis
+        if an is not None:
+            r = an.signals(loop, t, x, p, law=(None, None, e1, e2)).r
             z = ca.vertcat(e1, e2, r)
         else:
             z = ca.vertcat(e1, e2)
         return ca.Function("mc_stats", [t, x, p], [e1, ca.norm_2(z)], ["t", "x", "p"],
                            ["e1", "z_norm"])
-
-    def _integrator(self, method: str) -> BufferedCall:
-        got = self._integrators.get(method)
-        if got is not None:
-            return got
-        s = self.settings
-        T, X, P, T0 = ca.MX.sym("t"), ca.MX.sym("x", self.n_x), ca.MX.sym("p", self.n_p), \
-            ca.MX.sym("t0")
-        dae = {"t": T, "x": X, "p": ca.vertcat(P, T0),
-               "ode": self._ode_lib["cl_ode"](T + T0, X, P)}
-        opts: dict[str, Any] = dict(_METHODS[method])
-        opts.update({"reltol": s.rtol, "abstol": s.atol, "max_num_steps": int(s.max_num_steps)})
-        grid = self.dt * np.arange(1, self.k_seg + 1)
-        F = ca.integrator(f"mc_{method}", "cvodes", dae, 0.0, grid, opts)
-        got = self._integrators[method] = BufferedCall(F)
-        return got
 
     # -------------------------------------------------------------- numbers
     def initial_state(self, eta0, nu0) -> np.ndarray:
@@ -646,72 +588,12 @@ class Kernel:
     def run_state(self, x0: np.ndarray, p: np.ndarray) -> RunStats:
         """One run from the closed-loop state ``x0`` with parameters ``p``."""
         start = time.perf_counter()
-        s = self.settings
-        if s.mode == "continuous":
-            method = s.method or "adams"
-            X, ok, msg = self._continuous(x0, p, method)
-            if not ok and s.method is None:
-                X2, ok2, msg2 = self._continuous(x0, p, "bdf")
-                if ok2 or X2.shape[0] > X.shape[0]:
-                    X, ok, msg, method = X2, ok2, msg2, "bdf (after adams failed)"
-                else:
-                    msg = f"{msg}; retried with BDF: {msg2}"
-        else:
-            X, ok, msg = self._sampled(x0, p)
-            method = f"sampled {s.rate:g} Hz, rk4 x{s.substeps}"
-        return self._reduce(X, p, ok, msg, method, time.perf_counter() - start)
-
-    def _continuous(self, x0, p, method) -> tuple[np.ndarray, bool, str]:
-        call = self._integrator(method)
-        X = np.empty((self.n_out + 1, self.n_x))
-        X[0] = x0
-        done = 0
-        while done < self.n_out:
-            try:
-                res = call(x0=X[done], p=np.r_[p, done * self.dt])
-            except RuntimeError as exc:
-                tcur = float(call.stats().get("tcur", 0.0) or 0.0)
-                return X[: done + 1], False, (f"CVODES ({method}) failed at t = "
-                                              f"{done * self.dt + tcur:.6g} s: "
-                                              f"{_sundials(exc)}")
-            take = min(self.k_seg, self.n_out - done)
-            block = res["xf"].reshape(self.k_seg, self.n_x)[:take]
-            bad = self._first_bad(block)
-            if bad is not None:
-                X[done + 1 : done + 1 + bad] = block[:bad]
-                return X[: done + 1 + bad], False, self._bad_message(done + bad + 1, block, bad)
-            X[done + 1 : done + 1 + take] = block
-            done += take
-        return X, True, ""
-
-    def _sampled(self, x0, p) -> tuple[np.ndarray, bool, str]:
-        X = np.empty((self.n_out + 1, self.n_x))
-        X[0] = x0
-        xk = np.r_[x0, 0.0, p]
-        n_row = self.n_x + 1 + self.n_p
-        done = 0
-        while done < self.n_out:
-            out = self._seg(xk=xk)["xk_out"].reshape(self.k_seg, n_row)
-            take = min(self.k_seg, self.n_out - done)
-            block = out[:take, : self.n_x]
-            bad = self._first_bad(block)
-            if bad is not None:
-                X[done + 1 : done + 1 + bad] = block[:bad]
-                return X[: done + 1 + bad], False, self._bad_message(done + bad + 1, block, bad)
-            X[done + 1 : done + 1 + take] = block
-            done += take
-            xk = out[self.k_seg - 1].copy()
-        return X, True, ""
-
-    @staticmethod
-    def _first_bad(block: np.ndarray) -> int | None:
-        finite = np.all(np.isfinite(block), axis=1)
-        if finite.all():
-            return None
-        return int(np.argmax(~finite))
-
-    def _bad_message(self, k: int, block, bad) -> str:
-        return f"the state became non-finite at t = {k * self.dt:.6g} s"
+        run = self.simulator.run(x0, p)
+        method = run.method
+        if self.settings.mode != "continuous":
+            method = f"sampled {self.settings.rate:g} Hz, rk4 x{self.settings.substeps}"
+        return self._reduce(run.x, p, run.success, run.message, method,
+                            time.perf_counter() - start)
 
     def _reduce(self, X, p, ok, msg, method, seconds) -> RunStats:
         s = self.settings
@@ -739,16 +621,6 @@ class Kernel:
                         final_e1_max=float(np.max(fin)), rms_e1=[float(v) for v in rms],
                         rms_e1_norm=float(np.sqrt(np.mean(np.sum(e1**2, axis=1)))),
                         e1_end=[float(v) for v in e1[-1]], seconds=seconds)
-
-
-def _sundials(exc: Exception) -> str:
-    import re
-
-    text = str(exc)
-    m = re.search(r"(CVode|IDA\w*|CVODES|IDAS)\w* returned \"?(\w+)\"?", text)
-    if m:
-        return f"SUNDIALS returned {m.group(2)}"
-    return (text.strip().splitlines() or [""])[-1].rsplit(": ", 1)[-1].rstrip(".")
 
 
 def run_initial_state(ctx: tuple[ProblemSource, KernelSettings], item: tuple) -> dict:

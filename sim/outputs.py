@@ -40,7 +40,7 @@ def time_series(result) -> dict[str, np.ndarray]:
     lay = cl.state_layout
     out = {"t": t, "x": X, "eta": lay.get(X, "plant.eta"), "nu": lay.get(X, "plant.nu"),
            "eta_d": jet[:, :, 0]}
-    if prob.is_rise_nn:
+    if prob.analysis is not None:
         out.update(W_hat0=np.asarray(prob.W_hat0, float), V_hat0=np.asarray(prob.V_hat0, float))
     out.update(diag)
     return out

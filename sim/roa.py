@@ -8,9 +8,10 @@ whose sublevel set contains every start this s puts inside):
 ``s = ||y(0)|| sqrt(2 max(m_high/2, 1) / min(1, m_low))`` with ``y = [z; sqrt(P); sqrt(Q)]``,
 ``z = [e1; e2; r]`` (18), ``P(0) = beta_min sum|e2_i(0)| - e2(0)^T (N_d(0) + N_B(0))`` (37)
 and the bound ``Q(0) <= alpha_max / 2 ((sqrt(W_B) + ||W_hat(0)||_F)^2 / lambda_min(Gamma1) +
-(sqrt(V_B) + ||V_hat(0)||_F)^2 / lambda_min(Gamma2))`` (38), exactly as
-:func:`auvsym.verify.conditions.initial_y` computes them (with ``max(P(0), 0)``). So the runs
-and the certified radius ``rho^-1(2 sqrt(lambda1 k_s))`` sit on one axis.
+(sqrt(V_B) + ||V_hat(0)||_F)^2 / lambda_min(Gamma2))`` (38), from the one Function that
+check-gains' :func:`auvsym.verify.conditions.initial_y` evaluates too
+(:meth:`auvsym.analysis.proof.RiseAnalysis.initial_function`, with ``max(P(0), 0)``). So the
+runs and the certified radius ``rho^-1(2 sqrt(lambda1 k_s))`` sit on one axis.
 
 Initial states
 --------------
@@ -55,7 +56,6 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
-from auvsym.sim.integrate import BufferedCall
 from auvsym.sim.montecarlo import (
     Engine,
     KernelSettings,
@@ -63,6 +63,7 @@ from auvsym.sim.montecarlo import (
     kernel_for,
     problem_for,
 )
+from auvsym.sim.simulator import BufferedCall
 from scipy.special import betaincinv
 
 from auvsym.errors import ConfigError
@@ -182,7 +183,7 @@ class RadiusMap:
     def __init__(self, problem: Any, index: int = 0, compile: bool = True):
         from auvsym._casadi import compile_cache as codegen
 
-        if not problem.is_rise_nn:
+        if problem.analysis is None:
             raise ConfigError(f"roa: the radius of Theorem 2 is defined for the `rise_nn` "
                               f"controller; controller.type is `{problem.controller.name}`")
         self.problem = problem
@@ -196,16 +197,19 @@ class RadiusMap:
         self._maps: dict[int, BufferedCall] = {}
 
     def _function(self) -> ca.Function:
+        """``mc_radius``: (c, u, g) -> (s, eta0, nu0, cos_theta): the initial state with errors
+        c u = [e1(0); e2(0)] and its s = factor ||y(0)|| from the problem's proof quantities
+        (:meth:`~auvsym.analysis.proof.RiseAnalysis.initial_function`, with beta_min and
+        alpha_max as check-gains takes them)."""
         from auvsym.control.rise_nn import GAINS
         from auvsym.model import kinematics as kin
 
         pb = self.problem
+        an = pb.require_analysis("roa")
         loop = pb.closed_loop(self.index)
         traj = pb.trajectories[self.index]
         tp = np.asarray(traj.nominal_vector, float).reshape(-1)
-        jet0_np = np.asarray(traj.jet_function(0.0, tp), float)
-        jet0 = ca.DM(jet0_np)
-        es, ctrl = pb.error_system, pb.controller
+        jet0 = ca.DM(np.asarray(traj.jet_function(0.0, tp), float))
         c = ca.SX.sym("c")
         u = ca.SX.sym("u", 12)
         g = ca.SX.sym("g", GAINS.size)
@@ -213,26 +217,12 @@ class RadiusMap:
         e1, e2 = c * u[0:6], c * u[6:12]
         eta0 = jet0[:, 0] - e1
         nu0 = ca.mtimes(kin.J_inv_function()(eta0), k1 * e1 + jet0[:, 1]) - e2
-        x_c0 = ca.DM(np.asarray(ctrl.initial_state(), float).reshape(-1))
-        x0 = ca.vertcat(eta0, nu0, x_c0)
-        p = ca.vertcat(ca.DM(tp), g, e2)  # [trajectory; gains; e2(0)] (param_layout)
-        if loop.param_layout.size != p.shape[0]:
-            raise ConfigError("roa: unexpected closed-loop parameter layout")
-        nu_dot0 = loop.state_layout.get(loop.ode(0.0, x0, p), "plant.nu")
-        nu_d_dot = es.nu_d_function(e1, e2, jet0, g)[1]
-        r = nu_d_dot - nu_dot0 + alpha * e2
-        N_d0 = es.N_d_function(0.0, e1, e2, r, ca.DM.zeros(6), jet0, g)[0]
-        N_B0 = np.asarray(es.N_B_function(pb.W_hat0, pb.V_hat0, jet0_np, np.zeros(6))[0],
-                          float).reshape(-1)
-        P0 = ca.mmin(beta) * ca.sum1(ca.fabs(e2)) - ca.dot(e2, N_d0 + ca.DM(N_B0))
-        Wt = math.sqrt(ctrl.W_B) + float(np.linalg.norm(pb.W_hat0))
-        Vt = math.sqrt(ctrl.V_B) + float(np.linalg.norm(pb.V_hat0))
-        qc = Wt**2 / np.linalg.eigvalsh(ctrl.Gamma1).min() + \
-            Vt**2 / np.linalg.eigvalsh(ctrl.Gamma2).min()
-        Q0 = ca.mmax(alpha) / 2 * float(qc)
-        y0 = ca.sqrt(ca.sumsqr(e1) + ca.sumsqr(e2) + ca.sumsqr(r) + ca.fmax(P0, 0) + Q0)
+        q_coef = an.q0_coefficients()[0]
+        out = an.initial_function(loop, self.index)(
+            eta0=eta0, nu0=nu0, g=g, beta=ca.mmin(beta) * ca.DM.ones(6),
+            alpha_q=ca.mmax(alpha), q_coef=q_coef)
         return ca.Function("mc_radius", [c, u, g],
-                           [self.factor * y0, eta0, nu0, ca.cos(eta0[4])],
+                           [self.factor * out["y0_norm"], eta0, nu0, ca.cos(eta0[4])],
                            ["c", "u", "g"], ["s", "eta0", "nu0", "cos_theta"])
 
     def evaluate(self, c, u, g) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

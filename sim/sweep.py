@@ -130,7 +130,7 @@ def run_sweep(source: ProblemSource, engine: Engine, settings: KernelSettings, *
     if radius is not None and not (radius > 0 and math.isfinite(radius)):
         raise ConfigError(f"--radius: expected a positive finite number; received {radius}")
     pb = problem_for(source)
-    if not pb.is_rise_nn:
+    if pb.analysis is None:
         raise ConfigError(f"sweep: the gains k1, ks, alpha, beta belong to the `rise_nn` "
                           f"controller; controller.type is `{pb.controller.name}`")
     points = grid_points(grid)

@@ -41,6 +41,7 @@ from functools import partial
 import numpy as np
 from scipy.integrate import cumulative_trapezoid
 
+from auvsym.analysis import proof
 from auvsym.analysis.ideal_weights import fit_output_layer, gammas, logistic
 
 __all__ = ["E1_THRESHOLD", "FINAL_WINDOW", "OUTCOMES", "DID_NOT_TRACK", "OUTSIDE", "validate",
@@ -496,7 +497,7 @@ def _lyapunov(prob, cl, series, beta2: float):
         sign = np.sum(beta1 * (aa - aa[0]), 1) + ct(np.sum(beta1 * alpha * aa, 1))
         return r_x + e2d_y - beta2 * ct(np.sum(ee**2, 1)) - sign
 
-    P0 = float(np.sum(beta1 * np.abs(e2[0])) - e2[0] @ (N_d[0] + N_B[0]))
+    P0 = proof.p0(beta1, e2[0], N_d[0] + N_B[0])
     P = P0 - integral_of_L(slice(None))
     # the quadrature's error, estimated by the same rule on every second output point
     h2 = slice(0, None, 2)

@@ -131,41 +131,25 @@ def initial_y(problem, bounds, beta_min: float, alpha_q: float, index: int = 0,
     ``V0``: V(y(0), 0) = e1^T e1 / 2 + e2^T e2 / 2 + r^T M r / 2 + P(0) + Q(0) (39) with the
     same P(0) (negative values taken as 0, as in ||y(0)||) and the bound of Q(0): an upper bound
     of V(y(0), 0); ``V0_lower_bound`` the same with ``Q0_lower_bound``."""
-    from auvsym.control.rise_nn import gain_vector
-
-    ie = problem.initial_errors(index)
-    es = problem.error_system
+    an = problem.require_analysis("y(0)")
     traj = problem.trajectories[index]
-    jet0 = np.asarray(traj.jet_function(0.0, traj.nominal_vector))
-    g = gain_vector(problem.gains)
-    N_d0 = np.asarray(es.N_d_function(0.0, ie["e1"], ie["e2"], ie["r"], np.zeros(6), jet0,
-                                      g)[0]).ravel()
-    N_B0 = np.asarray(es.N_B_function(problem.W_hat0, problem.V_hat0, jet0,
-                                      np.zeros(6))[0]).ravel()
-    e2 = ie["e2"]
-    P0 = beta_min * np.sum(np.abs(e2)) - e2 @ (N_d0 + N_B0)
-    c = problem.controller
-    lmin1 = np.linalg.eigvalsh(c.Gamma1).min()
-    lmin2 = np.linalg.eigvalsh(c.Gamma2).min()
-    Wt = math.sqrt(c.W_B) + np.linalg.norm(problem.W_hat0)
-    Vt = math.sqrt(c.V_B) + np.linalg.norm(problem.V_hat0)
-    Q0 = alpha_q / 2 * (Wt**2 / lmin1 + Vt**2 / lmin2)
-    lmax1 = np.linalg.eigvalsh(c.Gamma1).max()
-    lmax2 = np.linalg.eigvalsh(c.Gamma2).max()
-    a_low = alpha_q if alpha_low is None else alpha_low
-    Q0_low = a_low / 2 * (Wt**2 / lmax1 + Vt**2 / lmax2)
-    z0 = ie["z_norm"]
-    y0 = math.sqrt(z0**2 + max(P0, 0.0) + Q0)
-    e1, r = ie["e1"], ie["r"]
-    kinetic = 0.5 * float(e1 @ e1) + 0.5 * float(e2 @ e2) + \
-        0.5 * float(r @ (np.asarray(problem.vehicle.M, dtype=float) @ r))
+    q_coef, q_coef_low = an.q0_coefficients()
+    problem.e2_0(index)  # the pitch of the initial state, checked with its message
+    args = (problem.closed_loop(index), index, problem.eta0, problem.nu0, problem.gain_vector,
+            beta_min)
+    v = an.initial_values(*args, alpha_q, q_coef)
+    low = an.initial_values(*args, alpha_q if alpha_low is None else alpha_low, q_coef_low)
+    P0, Q0, z0, y0 = v["P0"], v["Q0"], v["z_norm"], v["y0_norm"]
+    Q0_low = low["Q0"]
+    e1 = v["e1"]
+    V0_low = low["V0"]
     return {"trajectory": traj.name, "z0_norm": z0, "P0": float(P0), "Q0_bound": float(Q0),
             "y0_norm": y0, "P0_negative": bool(P0 < 0),
             "Q0_lower_bound": float(Q0_low),
             "y0_lower_bound": math.sqrt(z0**2 + max(P0, 0.0) + Q0_low),
             "e1_norm": float(np.linalg.norm(e1)),
-            "V0": kinetic + max(float(P0), 0.0) + float(Q0),
-            "V0_lower_bound": kinetic + max(float(P0), 0.0) + float(Q0_low),
+            "V0": v["V0"],
+            "V0_lower_bound": V0_low,
             "note": "Q(0) bounded with ||W~||_F <= sqrt(W_B) + ||W_hat(0)||_F, "
                     "||V~||_F <= sqrt(V_B) + ||V_hat(0)||_F and the largest alpha"}
 

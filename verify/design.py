@@ -55,6 +55,7 @@ from auvsym.verify.conditions import REPORTED_ONLY, initial_y
 from auvsym.verify.registry import estimate_bounds
 from auvsym.verify.rho import update_law_coefficient, update_law_constant
 
+from auvsym.analysis import proof
 from auvsym.model import kinematics as kin
 
 __all__ = ["DesignResult", "design", "s_required_lower_bound", "fit_ideal_weights"]
@@ -320,12 +321,13 @@ def _V0(problem, bounds, e2, e2_dot, e1, alpha, beta, g1, g2, W0, V0) -> float:
     alpha, beta and Gammas: e1^T e1 / 2 + e2^T e2 / 2 + r^T M r / 2 + P(0) + Q(0) with
     r(0) = e2_dot(0) + alpha e2(0), P(0) with beta, Q(0) with alpha and the Gammas."""
     c = problem.controller
-    r = e2_dot + alpha * e2
+    r = proof.filtered(e2_dot, e2, alpha)
     M = np.asarray(problem.vehicle.M, dtype=float)
     kinetic = 0.5 * float(e1 @ e1) + 0.5 * float(e2 @ e2) + 0.5 * float(r @ (M @ r))
-    base = initial_y(problem, bounds, 0.0, 0.0)  # P(0) at beta = 0 is -e2^T N(0)
-    P0 = beta * float(np.sum(np.abs(e2))) + base["P0"]
-    Q0 = alpha / 2 * ((math.sqrt(c.W_B) + W0) ** 2 / g1 + (math.sqrt(c.V_B) + V0) ** 2 / g2)
+    # P(0) is affine in beta: its beta part (37) at N = 0 plus P(0) at beta = 0 (-e2^T N(0))
+    base = initial_y(problem, bounds, 0.0, 0.0)
+    P0 = proof.p0(beta, e2, np.zeros(6)) + base["P0"]
+    Q0 = alpha / 2 * proof.q0_coefficient(c.W_B, c.V_B, W0, V0, g1, g2)
     return kinetic + max(P0, 0.0) + Q0
 
 
@@ -350,7 +352,7 @@ def design(config_path: str | Path, *, samples: int = 2000, seed: int = 0,
     data = schema.load_yaml(schema.read_text(path), str(path))
     base_dir = path.resolve().parent
     problem = build_problem(path)
-    problem._rise("design")
+    problem.require_analysis("design")
     factor = region_factor(problem)
     lam_U1 = lambda_u1(problem)
     lb, rows = s_required_lower_bound(problem)

@@ -134,7 +134,7 @@ def _run(args) -> int:
         args.check_data = read_check_json(args.check_json)
     source = ProblemSource.of(args.config)
     problem = problem_for(source)
-    if not problem.is_rise_nn:
+    if problem.analysis is None:
         raise ConfigError(f"roa: the radius of Theorem 2 is defined for the `rise_nn` "
                           f"controller; controller.type is `{problem.controller.name}`")
     settings = KernelSettings.resolve(problem, args.trajectory, horizon=args.horizon,

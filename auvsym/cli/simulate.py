@@ -223,7 +223,7 @@ def _cmd_simulate(args) -> int:
     if not 0 <= args.trajectory < len(problem.trajectories):
         raise ConfigError(f"--trajectory: index {args.trajectory} out of range; the config has "
                           f"{len(problem.trajectories)} trajectories")
-    if hasattr(args, "check_data") and problem.is_rise_nn:
+    if hasattr(args, "check_data") and problem.analysis is not None:
         check_made_for(args.check_data, problem, args)
     from auvsym._casadi.compile_cache import CompilerWarning
 
@@ -243,7 +243,7 @@ def _cmd_simulate(args) -> int:
     series = outputs.time_series(result)
     summary = outputs.summarize(result, series)
     table = None
-    if not problem.is_rise_nn and not args.no_validate:
+    if problem.analysis is None and not args.no_validate:
         print(f"auvsym: note: theorem checks skipped: Theorem 2 is about the rise_nn controller "
               f"(controller.type is `{problem.controller.name}`)", file=sys.stderr)
     elif not args.no_validate:
