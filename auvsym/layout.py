@@ -34,6 +34,7 @@ __all__ = [
     "Layout",
     "PLANT_STATE",
     "JET_ORDERS",
+    "per_axis",
 ]
 
 #: Earth-frame position and Euler angles eta (ZYX convention), in order.
@@ -44,6 +45,12 @@ VELOCITY_NAMES = ("u", "v", "w", "p", "q", "r")
 WRENCH_NAMES = ("X", "Y", "Z", "K", "M", "N")
 #: Columns of the desired jet: eta_d and its time derivatives up to order 4.
 JET_ORDERS = 5
+
+
+def per_axis(value) -> np.ndarray:
+    """A gain given as one number or one per axis, as a fresh float array (6,) (the one place
+    where gains are broadcast to the six axes)."""
+    return np.broadcast_to(np.asarray(value, dtype=float), (6,)).copy()
 
 
 def _shape(shape: int | tuple[int, ...]) -> tuple[int, int]:

@@ -22,9 +22,10 @@ from auvsym.closed_loop import ClosedLoop
 from auvsym.control import Controller, RiseNN, controller_factory
 from auvsym.control.rise_nn import GAINS, gain_vector
 from auvsym.errors import ConfigError
+from auvsym.layout import per_axis
 from auvsym.model.disturbance import Disturbance
 from auvsym.model.trajectory import Trajectory, TrajectorySet
-from auvsym.model.vehicles import load_vehicle
+from auvsym.model.vehicles import load_vehicle, locate
 from auvsym.plant import Plant
 
 __all__ = ["Problem", "build_problem", "build_disturbance"]
@@ -84,7 +85,9 @@ class Problem:
 
     def __init__(self, config: cfgmod.Config, controller: Controller | None = None):
         self.config = config
-        self.vehicle = load_vehicle(config.vehicle_ref())
+        #: Where the config's vehicle is (a built-in or a file: the one rule of ``locate``)
+        self.vehicle_location = locate(config.vehicle, config.base_dir)
+        self.vehicle = load_vehicle(self.vehicle_location)
         trajs = []
         for i, tc in enumerate(config.trajectories):
             trajs.append(Trajectory(tc.name, tc.eta_d, parameters=tc.box(), nominal=tc.nominal,
@@ -205,7 +208,7 @@ class Problem:
             raise ConfigError(f"with_gains: unknown gain(s) {', '.join(unknown)}; expected "
                               f"{', '.join(GAINS.names)}")
         new_ctrl = copy.copy(ctrl)
-        new_ctrl.gains = {**self.gains, **{k: np.broadcast_to(np.asarray(v, float), (6,)).copy()
+        new_ctrl.gains = {**self.gains, **{k: per_axis(v)
                                            for k, v in gains.items()}}
         out = copy.copy(self)
         out.controller = new_ctrl

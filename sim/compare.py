@@ -49,6 +49,7 @@ from auvsym.sim import integrate, outputs
 from scipy.integrate import trapezoid
 
 from auvsym.errors import ConfigError
+from auvsym.layout import DOF_NAMES, WRENCH_NAMES
 
 __all__ = ["DEFAULT_CONTROLLERS", "CompareResult", "RunRecord", "build_controller",
            "compare", "problem_for", "run_figures", "aggregate", "PER_DOF", "SCALARS"]
@@ -261,7 +262,7 @@ def compare(problem, controllers: Sequence[str] = DEFAULT_CONTROLLERS, *, index:
     if model_error is not None:
         plants = []
         for s in seed_list:
-            pv = perturb.perturbed_vehicle(problem.config.vehicle_ref(), model_error, s)
+            pv = perturb.perturbed_vehicle(problem.vehicle_location, model_error, s)
             plants.append(pv.vehicle)
             plant_info.append(pv.to_dict())
     out = CompareResult(config_path=config_path, controllers=list(controllers),
@@ -309,8 +310,8 @@ class _null:
 
 
 # ------------------------------------------------------------------------------ tables
-_DOF = ("x", "y", "z", "phi", "theta", "psi")
-_TAU = ("X", "Y", "Z", "K", "M", "N")
+_DOF = DOF_NAMES
+_TAU = WRENCH_NAMES
 
 
 def _f(v, fmt: str = "{:.3g}") -> str:

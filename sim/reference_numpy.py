@@ -17,6 +17,7 @@ import time
 import numpy as np
 import sympy
 
+from auvsym.layout import WRENCH_NAMES
 from auvsym.model.vehicles.coefficients import parse_factor
 
 __all__ = ["NumpyClosedLoop", "solve_reference"]
@@ -70,7 +71,7 @@ class NumpyClosedLoop:
         self.kz = -0.5 * c["rho"] * c["Cdz"] * c["Bx"]
         self.eps_cf = c["eps_cf"]
         self.x_st, self.w_st = veh.crossflow_stations()
-        rows = ("X", "Y", "Z", "K", "M", "N")
+        rows = WRENCH_NAMES
         self.hull = []
         for term in veh.hull_terms:
             coef = term.coefficient * 0.5 * c["rho"] * c["L"] ** term.power

@@ -67,6 +67,7 @@ from auvsym.sim.simulator import BufferedCall
 from scipy.special import betaincinv
 
 from auvsym.errors import ConfigError
+from auvsym.layout import DOF_NAMES, VELOCITY_NAMES
 
 __all__ = [
     "RADIUS_FACTORS",
@@ -93,8 +94,8 @@ ROA_FILES = ("roa.json", "roa.csv", "runs.csv", "roa.png")
 _SCAN = np.r_[0.0, np.geomspace(1e-9, 1e4, 53)]
 #: The largest scale searched.
 C_MAX = float(_SCAN[-1])
-_DOF = ("x", "y", "z", "phi", "theta", "psi")
-_VEL = ("u", "v", "w", "p", "q", "r")
+_DOF = DOF_NAMES
+_VEL = VELOCITY_NAMES
 
 
 # ---------------------------------------------------------------------- statistics

@@ -43,13 +43,14 @@ from auvsym.verify.sampling import Evaluator
 from scipy.optimize import minimize
 
 from auvsym.errors import ModelError
+from auvsym.layout import WRENCH_NAMES
 from auvsym.model import actuation as act
 
 __all__ = ["WRENCH_AXES", "Feasibility", "attainable_range", "utilisation",
            "needed_wrench_function", "actuator_feasibility"]
 
 #: The body-frame wrench axes (forces N, moments N m).
-WRENCH_AXES = ("X", "Y", "Z", "K", "M", "N")
+WRENCH_AXES = WRENCH_NAMES
 _UNITS = ("N", "N", "N", "N m", "N m", "N m")
 
 NO_THRUSTERS = "tau is applied directly; no thruster limits"

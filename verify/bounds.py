@@ -40,12 +40,13 @@ from auvsym.verify.sampling import (
 
 from auvsym.control import network as nn
 from auvsym.control.rise_nn import GAINS, gain_vector
+from auvsym.layout import DOF_NAMES
 from auvsym.model import kinematics as kin
 
 __all__ = ["BoundSettings", "BoundContext", "Certified", "Member", "over_set", "TrajectorySups",
            "JacobianSups", "NdTrajectory", "NBClosedForms", "BestEstimate"]
 
-_AXES = ("x", "y", "z", "phi", "theta", "psi")
+_AXES = DOF_NAMES
 
 #: Names of the stages whose shared results other stages and the assumptions read.
 TRAJECTORY_STAGE = "trajectory sups"

@@ -18,6 +18,8 @@ from auvsym.verify.figures import ALL_TIME
 from auvsym.verify.figures import json_number as _num
 from scipy.optimize import minimize_scalar
 
+from auvsym.layout import DOF_NAMES
+
 __all__ = ["Condition", "Verdict", "check", "best_split", "lambda1_max", "initial_y",
            "SUGGEST_MARGIN", "DECIDING", "REPORTED_ONLY"]
 
@@ -371,7 +373,7 @@ def _per_axis(gains, f) -> list[dict]:
     comps = [f[k].components for k in ("zeta1", "zeta2", "zeta3", "zeta4")]
     if any(c is None for c in comps):
         return out
-    for i, ax in enumerate(("x", "y", "z", "phi", "theta", "psi")):
+    for i, ax in enumerate(DOF_NAMES):
         rhs = comps[0][i] + comps[1][i] + (comps[2][i] + comps[3][i]) / gains["alpha"][i]
         out.append({"axis": ax, "beta": float(gains["beta"][i]), "rhs": _num(rhs),
                     "holds": bool(gains["beta"][i] > rhs),

@@ -28,6 +28,8 @@ import numpy as np
 from auvsym.verify.figures import json_number
 from scipy.linalg import eigh
 
+from auvsym.layout import per_axis
+
 __all__ = ["METHOD", "sampled_condition", "fast_mode_limit", "rate_needed", "outside_line"]
 
 #: What the condition is (the ``method`` of the JSON section).
@@ -75,7 +77,7 @@ def sampled_condition(problem: Any, rate: float | None = None) -> dict:
     dt = 1.0 / rate
     M = np.asarray(problem.vehicle.M, float)
     gains = problem.gains
-    K = np.diag(np.broadcast_to(np.asarray(gains["ks"], float), (6,)) + 1.0)
+    K = np.diag(per_axis(gains["ks"]) + 1.0)
     lam = np.sort(eigh(K, M, eigvals_only=True))  # K x = lam M x: the eigenvalues of M^-1 K
     alpha_max = float(np.max(gains["alpha"]))
     fast = float(lam[-1] * dt)

@@ -30,6 +30,7 @@ import casadi as ca
 import numpy as np
 
 from auvsym.control.rise_nn import GAINS, GainSymbols
+from auvsym.layout import per_axis
 
 __all__ = ["RiseAnalysis", "LoopSignals", "filtered", "p0", "q0_coefficient"]
 
@@ -170,7 +171,7 @@ class RiseAnalysis:
         """:meth:`initial_function` evaluated: vectors as ndarray (6,), the rest as floats."""
         F = self.initial_function(loop, index)
         out = F(eta0=np.asarray(eta0, float), nu0=np.asarray(nu0, float),
-                g=np.asarray(g, float), beta=np.broadcast_to(np.asarray(beta, float), (6,)),
+                g=np.asarray(g, float), beta=per_axis(beta),
                 alpha_q=float(alpha_q), q_coef=float(q_coef))
         return {k: (np.asarray(v, float).reshape(-1) if v.numel() > 1 else float(v))
                 for k, v in out.items()}

@@ -155,20 +155,14 @@ class Stages:
 def config_fingerprint(config: Any) -> dict[str, Any]:
     """:func:`auvsym.config.fingerprint.fingerprint` of ``config`` with the content of its
     vehicle file (a built-in vehicle's data file, or the file the config names)."""
-    from importlib import resources
-    from pathlib import Path
-
     from auvsym.config.fingerprint import fingerprint
-    from auvsym.model.vehicles import list_builtin_vehicles
+    from auvsym.errors import AuvsymError
+    from auvsym.model.vehicles import locate
 
     content: bytes | None = None
     try:
-        if config.vehicle in list_builtin_vehicles():
-            content = (resources.files("auvsym.model.vehicles") / "data"
-                       / f"{config.vehicle}.yaml").read_bytes()
-        elif Path(config.vehicle_ref()).is_file():
-            content = Path(config.vehicle_ref()).read_bytes()
-    except OSError:
+        content = locate(config.vehicle, config.base_dir).read_bytes()
+    except (OSError, AuvsymError):
         content = None
     return fingerprint(config, content)
 

@@ -29,6 +29,7 @@ import numpy as np
 from auvsym import __version__
 from auvsym.cli.common import HelpFormatter, add_common_options, exit_epilog
 from auvsym.errors import AuvsymError
+from auvsym.layout import DOF_NAMES
 
 __all__ = ["main"]
 
@@ -51,7 +52,7 @@ def _print_info(info: dict) -> None:
             print(f"  parameters   {boxes}")
         grow = tr["growing_components"]
         if grow:
-            names = ["x", "y", "z", "phi", "theta", "psi"]
+            names = DOF_NAMES
             items = ", ".join(f"{names[i]}" + ("" if k == 0 else f"^({k})") for i, k in grow)
             print(f"  not certified bounded in t: {items} (the NN input is not compact)")
         pt = tr.get("pitch")

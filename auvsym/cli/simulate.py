@@ -21,10 +21,11 @@ from pathlib import Path
 
 from auvsym.cli.common import Stages, add_config_command, fmt_value, positive_float
 from auvsym.errors import ConfigError, IntegrationError, PredictionError, TrackingError
+from auvsym.layout import DOF_NAMES
 
 __all__ = ["register", "read_check_json", "check_made_for"]
 
-_DOF = ("x", "y", "z", "phi", "theta", "psi")
+_DOF = DOF_NAMES
 
 
 def register(subparsers) -> None:

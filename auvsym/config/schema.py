@@ -27,6 +27,7 @@ from pydantic import (
 
 from auvsym.config.errors import format_validation_error
 from auvsym.errors import ConfigError
+from auvsym.layout import per_axis
 
 __all__ = [
     "Config",
@@ -199,11 +200,11 @@ class GainsConfig(_Model):
         return v
 
     def as_arrays(self) -> dict[str, np.ndarray]:
-        return {k: np.broadcast_to(np.asarray(getattr(self, k), float), (6,)).copy()
+        return {k: per_axis(getattr(self, k))
                 for k in ("k1", "ks", "alpha", "beta")}
 
     def is_scalar(self, name: str) -> bool:
-        a = np.broadcast_to(np.asarray(getattr(self, name), float), (6,))
+        a = per_axis(getattr(self, name))
         return bool(np.all(a == a[0]))
 
 
@@ -393,14 +394,6 @@ class Config(_Model):
             raise ConfigError(f"initial_state.eta[4]: pitch theta = {th} rad is at the Euler "
                               f"singularity (|cos(theta)| < region.cos_min)")
         return self
-
-    def vehicle_ref(self) -> str:
-        """The vehicle as a built-in name or an absolute path."""
-        v = self.vehicle
-        if v.endswith((".yaml", ".yml")) or "/" in v:
-            p = Path(v)
-            return str(p if p.is_absolute() else Path(self.base_dir) / p)
-        return v
 
 
 def from_dict(data: Any, base_dir: str | Path = ".", source: str = "config") -> Config:

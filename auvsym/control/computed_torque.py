@@ -32,7 +32,7 @@ from pydantic import BaseModel, ConfigDict
 
 from auvsym.control.base import Controller, register_controller
 from auvsym.control.rise import linear_part, validated_settings, vector6
-from auvsym.layout import Layout
+from auvsym.layout import Layout, per_axis
 from auvsym.model import kinematics as kin
 
 __all__ = ["ComputedTorque", "ComputedTorqueSettings", "default_gains", "nominal_vehicle",
@@ -45,7 +45,7 @@ def nominal_vehicle(config):
     """The vehicle the config names, built afresh: the model a model-based controller keeps."""
     from auvsym.model.vehicles import load_vehicle
 
-    return load_vehicle(config.vehicle_ref())
+    return load_vehicle(config.vehicle, config.base_dir)
 
 
 def reference_acceleration(eta, nu, a_ref):
@@ -92,8 +92,8 @@ class ComputedTorque(Controller):
     def __init__(self, vehicle, kp, kd):
         self.vehicle = vehicle
         self.M = np.asarray(vehicle.M, float)
-        self.kp = np.broadcast_to(np.asarray(kp, float), (6,)).copy()
-        self.kd = np.broadcast_to(np.asarray(kd, float), (6,)).copy()
+        self.kp = per_axis(kp)
+        self.kd = per_axis(kd)
 
     def expressions(self, eta, nu, jet, x_c, p_c):
         kp, kd = self.param_layout.get(p_c, "kp"), self.param_layout.get(p_c, "kd")

@@ -22,7 +22,7 @@ from pydantic import BaseModel, ConfigDict, ValidationError
 from auvsym.config.errors import format_validation_error
 from auvsym.control.base import Controller, register_controller
 from auvsym.errors import ConfigError
-from auvsym.layout import Layout
+from auvsym.layout import Layout, per_axis
 from auvsym.model import kinematics as kin
 
 __all__ = ["PD", "PDSettings", "from_config"]
@@ -45,8 +45,8 @@ class PD(Controller):
                                         ("kd", 6, "derivative gain, N s/m or N m s/rad")])
 
     def __init__(self, kp, kd):
-        self.kp = np.broadcast_to(np.asarray(kp, float), (6,)).copy()
-        self.kd = np.broadcast_to(np.asarray(kd, float), (6,)).copy()
+        self.kp = per_axis(kp)
+        self.kd = per_axis(kd)
 
     def expressions(self, eta, nu, jet, x_c, p_c):
         kp, kd = self.param_layout.get(p_c, "kp"), self.param_layout.get(p_c, "kd")

@@ -31,7 +31,7 @@ from pydantic import BaseModel, ConfigDict
 
 from auvsym.control.base import LAW_INPUTS, STEP_OUTPUTS, Controller, _check_dt, register_controller
 from auvsym.control.rise import linear_part, validated_settings, vector6
-from auvsym.layout import Layout
+from auvsym.layout import Layout, per_axis
 from auvsym.model import kinematics as kin
 
 __all__ = ["PID", "PIDSettings", "WINDUP_ERROR", "default_gains", "from_config"]
@@ -78,7 +78,7 @@ class PID(Controller):
     ])
 
     def __init__(self, kp, ki, kd, integral_limit):
-        self.gains = {name: np.broadcast_to(np.asarray(v, float), (6,)).copy()
+        self.gains = {name: per_axis(v)
                       for name, v in (("kp", kp), ("ki", ki), ("kd", kd),
                                       ("integral_limit", integral_limit))}
 

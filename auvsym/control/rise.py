@@ -35,7 +35,7 @@ from auvsym.config.errors import format_validation_error
 from auvsym.control.base import Controller, register_controller
 from auvsym.control.rise_nn import GAIN_NAMES, GAINS, gain_vector
 from auvsym.errors import ConfigError
-from auvsym.layout import Layout
+from auvsym.layout import Layout, per_axis
 from auvsym.model import kinematics as kin
 
 __all__ = ["Rise", "RiseSettings", "LinearPart", "linear_part", "validated_settings",
@@ -62,7 +62,7 @@ def vector6(value: Any, key: str, *, positive: bool = True) -> np.ndarray:
                           f"received {value!r}")
     if positive and np.any(a <= 0):
         raise ConfigError(f"controller.settings.{key}: must be positive; received {value!r}")
-    return np.broadcast_to(a, (6,)).copy()
+    return per_axis(a)
 
 
 @dataclass(frozen=True)
@@ -85,7 +85,7 @@ class LinearPart:
 
 def linear_part(gains: dict[str, np.ndarray]) -> LinearPart:
     """:class:`LinearPart` of the RISE gains ``gains`` (k1, ks, alpha as 6-vectors)."""
-    k1, ks, alpha = (np.broadcast_to(np.asarray(gains[k], float), (6,)) for k in
+    k1, ks, alpha = (per_axis(gains[k]) for k in
                      ("k1", "ks", "alpha"))
     kd = ks + 1.0
     return LinearPart(kd=kd, kp=kd * (k1 + alpha), ki=kd * alpha * k1, k1=k1.copy(),
@@ -128,7 +128,7 @@ class Rise(Controller):
     ])
 
     def __init__(self, gains, cos_min: float = kin.COS_MIN_DEFAULT):
-        self.gains = {k: np.broadcast_to(np.asarray(gains[k], float), (6,)).copy()
+        self.gains = {k: per_axis(gains[k])
                       for k in GAIN_NAMES}
         self.cos_min = float(cos_min)
 

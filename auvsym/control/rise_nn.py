@@ -29,7 +29,7 @@ from auvsym.control.base import (
     _check_dt,
     register_controller,
 )
-from auvsym.layout import Layout
+from auvsym.layout import Layout, per_axis
 from auvsym.model import kinematics as kin
 
 __all__ = ["GAIN_NAMES", "GAINS", "GainSymbols", "RiseNN", "gain_vector", "from_config"]
@@ -47,7 +47,7 @@ GAINS = Layout("rise_nn.gains", [
 
 def gain_vector(gains) -> np.ndarray:
     """Stack a mapping of RISE gains (scalars or 6-vectors) into the :data:`GAINS` vector."""
-    return GAINS.pack({name: np.broadcast_to(np.asarray(gains[name], dtype=float), (6,))
+    return GAINS.pack({name: per_axis(gains[name])
                        for name in GAIN_NAMES})
 
 
@@ -136,8 +136,7 @@ class RiseNN(Controller):
         ])
         self.W_hat0 = np.zeros(self.W_shape) if W_hat0 is None else np.asarray(W_hat0, float)
         self.V_hat0 = np.zeros(self.V_shape) if V_hat0 is None else np.asarray(V_hat0, float)
-        self.gains = None if gains is None else {k: np.broadcast_to(
-            np.asarray(gains[k], float), (6,)).copy() for k in GAIN_NAMES}
+        self.gains = None if gains is None else {k: per_axis(gains[k]) for k in GAIN_NAMES}
         self.cos_min = float(cos_min)
 
     @property

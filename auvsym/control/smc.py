@@ -34,7 +34,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from auvsym.control.base import Controller, register_controller
 from auvsym.control.computed_torque import nominal_vehicle
 from auvsym.control.rise import linear_part, validated_settings, vector6
-from auvsym.layout import Layout
+from auvsym.layout import Layout, per_axis
 from auvsym.model import kinematics as kin
 
 __all__ = ["SlidingMode", "SlidingModeSettings", "DEFAULT_PHI", "default_gains", "from_config"]
@@ -83,7 +83,7 @@ class SlidingMode(Controller):
     def __init__(self, vehicle, lam, k, phi):
         self.vehicle = vehicle
         self.M = np.asarray(vehicle.M, float)
-        self.gains = {name: np.broadcast_to(np.asarray(v, float), (6,)).copy()
+        self.gains = {name: per_axis(v)
                       for name, v in (("lambda", lam), ("k", k), ("phi", phi))}
 
     def expressions(self, eta, nu, jet, x_c, p_c):

@@ -30,7 +30,7 @@ import numpy as np
 import sympy
 
 from auvsym.errors import ConfigError
-from auvsym.layout import WRENCH_NAMES
+from auvsym.layout import VELOCITY_NAMES, WRENCH_NAMES
 from auvsym.model.expressions import (
     CONSTANTS,
     ELEMENTARY_FUNCTIONS,
@@ -48,7 +48,7 @@ __all__ = [
     "Disturbance",
 ]
 
-_NU_NAMES = ("u", "v", "w", "p", "q", "r")
+_NU_NAMES = VELOCITY_NAMES
 _instances = itertools.count()
 #: Largest sample-and-hold table, in entries (8 bytes each).
 _MAX_TABLE = 10_000_000
@@ -475,7 +475,7 @@ class Disturbance:
     def describe(self) -> str:
         """Components, channels and the Assumption 2 status, for reports."""
         lines = ["disturbance tau_d(t, nu):"]
-        for label, text in zip(("X", "Y", "Z", "K", "M", "N"), self.tau_d_text, strict=True):
+        for label, text in zip(WRENCH_NAMES, self.tau_d_text, strict=True):
             lines.append(f"  {label} = {text}")
         for name in self.used_noise:
             lines.append(f"  {name}(t): {self.noise[name].describe()}")

@@ -35,13 +35,12 @@ from __future__ import annotations
 import copy
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from importlib import resources
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from auvsym.errors import ConfigError, ModelError, UsageError
+from auvsym.layout import WRENCH_NAMES
 
 __all__ = ["ModelErrorSpec", "Perturbation", "PerturbedVehicle", "parse_model_error",
            "draw", "perturb_data", "perturbed_vehicle", "vehicle_data", "register_perturbation",
@@ -51,7 +50,7 @@ __all__ = ["ModelErrorSpec", "Perturbation", "PerturbedVehicle", "parse_model_er
 SPEC_KEYS = {"mass": "rigid-body mass (with weight and buoyancy), inertia, added mass",
              "damping": "damping terms, one factor per row X Y Z K M N"}
 
-_ROWS = ("X", "Y", "Z", "K", "M", "N")
+_ROWS = WRENCH_NAMES
 
 
 @dataclass(frozen=True)
@@ -189,22 +188,17 @@ def perturb_data(data: dict, p: Perturbation, where: str = "vehicle") -> dict:
     return out
 
 
-def vehicle_data(name_or_path: str) -> tuple[dict, str]:
-    """The parsed file mapping of a built-in vehicle name or a vehicle file, and its name."""
+def vehicle_data(name_or_path: Any, base_dir: str = ".") -> tuple[dict, str]:
+    """The parsed file mapping of a vehicle (a :class:`~auvsym.model.vehicles.VehicleLocation`,
+    or a built-in name or file path located by :func:`auvsym.model.vehicles.locate`), and its
+    name."""
     from auvsym.config.schema import load_yaml
-    from auvsym.model.vehicles import list_builtin_vehicles
+    from auvsym.model.vehicles import VehicleLocation, locate, vehicle_text
 
-    if name_or_path in list_builtin_vehicles():
-        where = f"{name_or_path}.yaml"
-        text = (resources.files("auvsym.model.vehicles") / "data" / where).read_text("utf-8")
-    else:
-        path = Path(name_or_path)
-        where = str(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ConfigError(f"{where}: cannot read the vehicle file: {exc}") from None
-    data = load_yaml(text, where)
+    loc = name_or_path if isinstance(name_or_path, VehicleLocation) else \
+        locate(name_or_path, base_dir)
+    where = loc.where
+    data = load_yaml(vehicle_text(loc), where)
     if not isinstance(data, dict):
         raise ConfigError(f"{where}: expected a mapping of keys (model_form, name, ...)")
     return data, where
@@ -222,7 +216,7 @@ class PerturbedVehicle:
         return {**self.perturbation.to_dict(), "M_eigenvalues": self.M_eigenvalues}
 
 
-def perturbed_vehicle(name_or_path: str, spec: ModelErrorSpec, seed: int) -> PerturbedVehicle:
+def perturbed_vehicle(name_or_path: Any, spec: ModelErrorSpec, seed: int) -> PerturbedVehicle:
     """Plant ``seed`` of a model-error study: the vehicle rebuilt from perturbed data.
 
     Raises

@@ -16,6 +16,7 @@ e.g. ``nps_auv.yaml: hull_terms.terms[3].factors[1]: unknown velocity `x`; expec
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -36,6 +37,9 @@ from auvsym.model.vehicles.registry import (
 )
 
 __all__ = [
+    "locate",
+    "VehicleLocation",
+    "vehicle_text",
     "load_vehicle",
     "list_builtin_vehicles",
     "vehicle_from_mapping",
@@ -96,14 +100,73 @@ def list_builtin_vehicles() -> list[str]:
     )
 
 
-def load_vehicle(name_or_path: str | os.PathLike) -> VehicleModel:
-    """Load a vehicle by built-in name (e.g. ``"nps_auv"``) or from a YAML file path.
+@dataclass(frozen=True)
+class VehicleLocation:
+    """Where a vehicle reference points: a built-in vehicle (``builtin``, its name) or a file
+    (``path``); ``where`` names it in messages (``nps_auv.yaml`` or the path)."""
+
+    builtin: str | None
+    path: Path | None
+
+    @property
+    def where(self) -> str:
+        return f"{self.builtin}.yaml" if self.builtin is not None else str(self.path)
+
+    def read_bytes(self) -> bytes:
+        if self.builtin is not None:
+            return (_builtin_dir() / f"{self.builtin}.yaml").read_bytes()
+        assert self.path is not None
+        return self.path.read_bytes()
+
+
+def locate(ref: str | os.PathLike, base_dir: str | os.PathLike = ".") -> VehicleLocation:
+    """The one rule for where a vehicle reference (a config's ``vehicle:``, a command's
+    argument) points: a built-in name (:func:`list_builtin_vehicles`) is the built-in vehicle,
+    and wins over a file of the same name (write ``./nps_auv`` for the file); anything else is
+    a file path, relative to ``base_dir`` (the config's folder) unless absolute.
+
+    Raises
+    ------
+    ConfigError
+        Neither a built-in name nor an existing file (the message lists the built-ins and the
+        closest name).
+    """
+    builtins = list_builtin_vehicles()
+    if isinstance(ref, str) and ref in builtins:
+        return VehicleLocation(ref, None)
+    path = Path(ref)
+    if not path.is_absolute():
+        path = Path(base_dir) / path
+    if not path.is_file():
+        raise ConfigError(
+            f"vehicle `{ref}`: not a built-in vehicle "
+            f"({', '.join(builtins)}){suggest(str(ref), builtins)} and no such file"
+            + ("" if str(base_dir) in ("", ".") else f" (looked for {path})")
+        )
+    return VehicleLocation(None, path)
+
+
+def vehicle_text(location: VehicleLocation) -> str:
+    """The text of a located vehicle file (ConfigError naming it when it cannot be read)."""
+    try:
+        return location.read_bytes().decode("utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{location.where}: cannot read the file: {exc}") from None
+
+
+def load_vehicle(name_or_path: str | os.PathLike | VehicleLocation,
+                 base_dir: str | os.PathLike = ".") -> VehicleModel:
+    """Load a vehicle by built-in name (e.g. ``"nps_auv"``) or from a YAML file path
+    (:func:`locate`: relative paths from ``base_dir``).
 
     Parameters
     ----------
-    name_or_path : str or path-like
-        A name from :func:`list_builtin_vehicles`, or the path of a vehicle YAML file. A
-        built-in name wins over a file of the same name (write ``./nps_auv`` for the file).
+    name_or_path : str, path-like or VehicleLocation
+        A name from :func:`list_builtin_vehicles`, or the path of a vehicle YAML file (a
+        built-in name wins over a file of the same name: write ``./nps_auv`` for the file), or
+        what :func:`locate` returned.
+    base_dir : str or path-like
+        The folder relative paths start from (a config's folder).
 
     Returns
     -------
@@ -117,23 +180,10 @@ def load_vehicle(name_or_path: str | os.PathLike) -> VehicleModel:
     ModelError
         M = M_RB + M_A is not symmetric positive definite.
     """
-    builtins = list_builtin_vehicles()
-    if isinstance(name_or_path, str) and name_or_path in builtins:
-        where = f"{name_or_path}.yaml"
-        text = (_builtin_dir() / where).read_text(encoding="utf-8")
-    else:
-        path = Path(name_or_path)
-        if not path.is_file():
-            raise ConfigError(
-                f"vehicle `{name_or_path}`: not a built-in vehicle "
-                f"({', '.join(builtins)}){suggest(str(name_or_path), builtins)} and no such "
-                f"file"
-            )
-        where = str(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ConfigError(f"{where}: cannot read the file: {exc}") from None
+    loc = name_or_path if isinstance(name_or_path, VehicleLocation) else \
+        locate(name_or_path, base_dir)
+    where = loc.where
+    text = vehicle_text(loc)
     # the config's strict reader: safe YAML, duplicate keys refused, one-line errors
     data = load_yaml(text, where)
     return vehicle_from_mapping(data, where)
