@@ -156,9 +156,9 @@ def _sampled_before(pb, rate, horizon, repeat):
     semantic interposition (CasADi's helpers called through the PLT). Returns (best seconds,
     final state), the baseline of the sampled row."""
     import casadi as ca
-    from auvsym.sim.closed_loop import ClosedLoop
+    from auvsym.sim.closed_loop import DiagnosedLoop
 
-    cl = ClosedLoop(pb, 0)
+    cl = DiagnosedLoop(pb, 0)
     dt = 1.0 / rate
     t, x, p = cl.symbols()
     eta, nu, x_c, _, p_c = cl.split(x, p)

@@ -5,7 +5,7 @@ sampled-data step), :mod:`.integrate`, :mod:`.outputs` (NPZ, CSV, summary.json),
 (the paper's Fig. 2 layout and more), :mod:`.validate` (Theorem 2's predictions along a run).
 """
 
-from auvsym.sim.closed_loop import ClosedLoop
+from auvsym.sim.closed_loop import DiagnosedLoop
 from auvsym.sim.integrate import INTEGRATORS, METHODS, MODES, SimResult, simulate
 
-__all__ = ["ClosedLoop", "SimResult", "simulate", "INTEGRATORS", "METHODS", "MODES"]
+__all__ = ["DiagnosedLoop", "SimResult", "simulate", "INTEGRATORS", "METHODS", "MODES"]

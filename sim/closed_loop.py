@@ -1,6 +1,7 @@
-"""The simulator's view of the closed loop: :class:`auvsym.closed_loop.ClosedLoop` (the ODE, the
-IDAS DAE and the sampled-data step, owned by the core) with the problem's initial state and
-parameters, and the diagnostics the outputs and the theorem checks need.
+"""The simulator's view of the closed loop, :class:`DiagnosedLoop`: the core
+:class:`auvsym.closed_loop.ClosedLoop` (the ODE, the IDAS DAE and the sampled-data step) with
+the problem's initial state and parameters, and the diagnostics the outputs and the theorem
+checks need.
 """
 
 from __future__ import annotations
@@ -10,13 +11,14 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from auvsym.closed_loop import ClosedLoop as _CoreLoop
+from auvsym.closed_loop import ClosedLoop
 
-__all__ = ["ClosedLoop"]
+__all__ = ["DiagnosedLoop"]
 
 
-class ClosedLoop(_CoreLoop):
-    """The closed loop of one trajectory of a :class:`~auvsym.problem.Problem`.
+class DiagnosedLoop(ClosedLoop):
+    """The closed loop of one trajectory of a :class:`~auvsym.problem.Problem`, with its
+    initial state, parameters and diagnostics.
 
     Parameters
     ----------

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from typing import cast
 
 import numpy as np
-from auvsym.sim.closed_loop import ClosedLoop
+from auvsym.sim.closed_loop import DiagnosedLoop
 from auvsym.sim.outputs import time_series
 from auvsym.sim.simulator import (
     IDAS_OPTIONS,
@@ -62,7 +62,7 @@ class SimResult:
         Time the integrator reached when it failed.
     library : dict or None
         The cache entry used (path, key, rebuilt, seconds).
-    closed_loop : ClosedLoop
+    closed_loop : DiagnosedLoop
     """
 
     t: np.ndarray
@@ -80,7 +80,7 @@ class SimResult:
     integrate_seconds: float = 0.0
     t_fail: float | None = None
     library: dict | None = None
-    closed_loop: ClosedLoop | None = None
+    closed_loop: DiagnosedLoop | None = None
 
     # ------------------------------------------------------------------ signals
     def series(self) -> dict[str, np.ndarray]:
@@ -93,13 +93,13 @@ class SimResult:
     @property
     def eta(self) -> np.ndarray:
         """Pose eta on :attr:`t`, shape (N, 6)."""
-        cl = cast(ClosedLoop, self.closed_loop)  # simulate() always sets it
+        cl = cast(DiagnosedLoop, self.closed_loop)  # simulate() always sets it
         return cl.state_layout.get(self.x, "plant.eta")
 
     @property
     def nu(self) -> np.ndarray:
         """Body velocity nu on :attr:`t`, shape (N, 6)."""
-        cl = cast(ClosedLoop, self.closed_loop)  # simulate() always sets it
+        cl = cast(DiagnosedLoop, self.closed_loop)  # simulate() always sets it
         return cl.state_layout.get(self.x, "plant.nu")
 
     @property
@@ -178,7 +178,7 @@ def simulate(problem, index: int = 0, *, mode: str | None = None,
     settings = resolve_settings(problem, index, mode=mode, integrator=integrator,
                                 method=method, rtol=rtol, atol=atol, rate=rate,
                                 horizon=horizon, output_dt=output_dt)
-    cl = ClosedLoop(problem, index)
+    cl = DiagnosedLoop(problem, index)
     sim = Simulator(problem, index, settings, loop=cl, compile=compile, substeps=int(substeps),
                     max_num_steps=max_num_steps, segment=segment, idas_options=idas_options)
     run = sim.run(cl.x0, cl.p)

@@ -173,7 +173,7 @@ class Simulator:
     settings : SimulationConfig
         The run's settings (:func:`resolve_settings`: the config's section with overrides);
         ``horizon`` must be set.
-    loop : ClosedLoop, optional
+    loop : auvsym.closed_loop.ClosedLoop, optional
         The loop to integrate (default ``problem.closed_loop(index)``).
     compile : bool
         False: CasADi's virtual machine.

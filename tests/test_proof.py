@@ -58,10 +58,10 @@ def test_r0_against_finite_differences(name):
 
 def test_diagnostics_r_against_finite_differences():
     """r in the simulator's diagnostics at off-nominal states (errors, weights away from 0)."""
-    from auvsym.sim.closed_loop import ClosedLoop as SimLoop
+    from auvsym.sim.closed_loop import DiagnosedLoop
 
     pb = auvsym.build_problem(ROOT / "examples" / "fischer2011.yaml")
-    loop = SimLoop(pb, 0)
+    loop = DiagnosedLoop(pb, 0)
     rng = np.random.default_rng(5)
     p = pb.parameter_vector(0)
     for t0 in (0.0, 3.7, 41.0):

@@ -3,7 +3,7 @@
 
 import numpy as np
 import pytest
-from auvsym.sim import ClosedLoop, simulate
+from auvsym.sim import DiagnosedLoop, simulate
 from auvsym.sim.validate import E1_THRESHOLD, FINAL_WINDOW
 from conftest import PAPER_CONFIG
 
@@ -30,7 +30,7 @@ def _e1(problem, res):
 
 def test_closed_loop_forms_agree_at_a_point(problem):
     """The IDAS residual vanishes at z = nu_dot of the ODE; the ODE is the problem's."""
-    cl = ClosedLoop(problem)
+    cl = DiagnosedLoop(problem)
     assert cl.n_x == 149
     rng = np.random.default_rng(1)
     x = cl.x0 + 0.01 * rng.standard_normal(cl.n_x)
@@ -161,7 +161,7 @@ def test_shared_sinusoids_rewrite_keeps_the_values(problem):
 
     from auvsym.closed_loop import _shared_sinusoids
 
-    cl = ClosedLoop(problem, 0)
+    cl = DiagnosedLoop(problem, 0)
     t, x, p = cl.symbols()
     eta, nu, x_c, _, p_c = cl.split(x, p)
     tau, x_c_next, _, _ = problem.controller.step(1e-3)(eta, nu, cl.jet(t, p), x_c, p_c)
