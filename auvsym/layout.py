@@ -35,6 +35,7 @@ __all__ = [
     "PLANT_STATE",
     "JET_ORDERS",
     "per_axis",
+    "NN_INPUT_SIZE",
 ]
 
 #: Earth-frame position and Euler angles eta (ZYX convention), in order.
@@ -45,6 +46,9 @@ VELOCITY_NAMES = ("u", "v", "w", "p", "q", "r")
 WRENCH_NAMES = ("X", "Y", "Z", "K", "M", "N")
 #: Columns of the desired jet: eta_d and its time derivatives up to order 4.
 JET_ORDERS = 5
+#: Size of the NN input gamma_d = [1; eta_d; eta_d_dot; eta_d_ddot]: 1 + 6 + 6 + 6
+#: (``auvsym.control.network.INPUT_SIZE``; the config's shapes of Gamma2 and V_hat(0)).
+NN_INPUT_SIZE = 19
 
 
 def per_axis(value) -> np.ndarray:

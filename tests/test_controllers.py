@@ -17,9 +17,10 @@ from auvsym.sim import simulate
 import auvsym
 from auvsym import config as cfgmod
 from auvsym.control import controller_factory
+from auvsym.control.baselines import linear_part
 from auvsym.control.computed_torque import ComputedTorque
 from auvsym.control.pid import PID
-from auvsym.control.rise import Rise, linear_part
+from auvsym.control.rise import Rise
 from auvsym.control.rise_nn import RiseNN
 from auvsym.control.smc import SlidingMode
 from auvsym.errors import ConfigError

@@ -23,7 +23,7 @@ from test_bounds import toy_config
 from test_sim_validate import check_dict
 
 import auvsym
-from auvsym.cli.check import StageProgress
+from auvsym.cli.common import StageProgress
 
 QUICK = {"samples": 300, "multistart": 1, "certify": False}
 

@@ -25,7 +25,8 @@ from typing import Any, NamedTuple, cast
 
 import casadi as ca
 import numpy as np
-from auvsym.verify import lift
+from auvsym.verify import branch_and_bound as bb
+from auvsym.verify import lift, weight_sups
 from auvsym.verify.figures import Figure
 from auvsym.verify.sampling import (
     Block,
@@ -33,7 +34,8 @@ from auvsym.verify.sampling import (
     Evaluator,
     SupEstimate,
     chunk_for,
-    estimate_sup,
+    estimate_figure,
+    estimate_window,
     local_objective,
     sample_domain,
 )
@@ -166,32 +168,6 @@ def _z_syms():
     return ca.SX.sym("z", 18)
 
 
-#: The sampled window of an all-time figure's estimate is at most this many horizons long.
-ESTIMATE_WINDOW_MAX = 50.0
-
-
-def estimate_window(F, blocks) -> list[Block]:
-    """The blocks an estimate samples: for a figure that holds for every t >= 0 (F lifts to
-    angles, :func:`~auvsym.verify.lift.orbit_period`), time over [0, max(T, period)] (at most
-    :data:`ESTIMATE_WINDOW_MAX` T), so that the estimate sees the values the trajectory takes
-    after its horizon; otherwise the blocks as they are ([0, T], the figure's own domain).
-    Every sampled time is a time of the run, so the estimate stays a lower bound of the sup."""
-    if not blocks or blocks[0].name != "t":
-        return list(blocks)
-    T = float(cast(np.ndarray, blocks[0].hi)[0])
-    period = lift.orbit_period(F, 0)
-    if period is None or period <= T:
-        return list(blocks)
-    return [Block.interval("t", 0.0, min(period, ESTIMATE_WINDOW_MAX * T)), *blocks[1:]]
-
-
-def _est(ctx: BoundContext, F, blocks, salt, **kw) -> SupEstimate:
-    st = ctx.settings
-    kw.setdefault("multistart", st.multistart)
-    return estimate_sup(F, Domain(tuple(estimate_window(F, blocks))), samples=st.samples,
-                        seed=st.seed + salt, evaluator=ctx.evaluator, **kw)
-
-
 #: An all-time bound bisects angles that stand for up to ``period / T`` horizons of time: its
 #: box budget grows with that ratio, up to this factor.
 LIFTED_BOX_FACTOR_MAX = 16
@@ -232,7 +208,6 @@ def _certify(F, blocks, settings: BoundSettings, split_names=("t", "p"),
                if blocks and blocks[0].name == "t" else lift.ALL_TIME)
     if not settings.certify:
         return Certified(None, None, "not requested (--no-certify)", sampled)
-    from auvsym.verify import branch_and_bound as bb
     F, blocks, angle_split, t_domain, factor = lift_blocks(F, blocks, split_frequencies)
     los, his, split, k = [], [], [], 0
     for b in blocks:
@@ -402,7 +377,8 @@ def trajectory_sups(ctx: BoundContext) -> TrajectorySups:
                               [local_objective(F, dom) for F in fns.values()]
                               if settings.multistart > 0 and dom.free else [])
         for salt, (name, F) in enumerate(fns.items()):
-            est = _est(ctx, F, blocks, 100 + salt, multistart=min(settings.multistart, 3))
+            est = estimate_figure(ctx, F, blocks, 100 + salt,
+                                  multistart=min(settings.multistart, 3))
             cert = b.certify(F, blocks, settings)
             members.setdefault(name, []).append(
                 Member(traj.name, est.value, cert.upper, cert.method, est.where,
@@ -465,7 +441,7 @@ def jacobian_sups(ctx: BoundContext) -> JacobianSups:
         blocks = [*b.time_blocks(), Block.ball("e1", 6, R)]
         # pitch range first: the singularity must be outside the region
         Fth = b.fn("theta", [e1], eta[4])
-        th_est = _est(ctx, Fth, blocks, 7, multistart=2)
+        th_est = estimate_figure(ctx, Fth, blocks, 7, multistart=2)
         th_c = b.certify(Fth, blocks, settings)
         th_b = th_c.upper
         domains.append(th_c.t_domain)
@@ -475,7 +451,7 @@ def jacobian_sups(ctx: BoundContext) -> JacobianSups:
         # radius it leaves, acos(cos_min) - sup |theta_d|, is an upper bound of what the
         # singularity check admits)
         Ftd = b.fn("theta_d", [], b.jet[4, 0])
-        theta_d = max(theta_d, _est(ctx, Ftd, b.time_blocks(), 9, multistart=2).value)
+        theta_d = max(theta_d, estimate_figure(ctx, Ftd, b.time_blocks(), 9, multistart=2).value)
         if math.cos(min(theta_hi, math.pi / 2)) < cos_min:
             from auvsym.errors import SingularityError
 
@@ -659,7 +635,7 @@ def estimate_n_d(ctx: BoundContext, _shared: None, *, name: str, order: int,
             ex = ca.substitute(ex, rd, ca.SX.zeros(6))
             F = b.fn(name, [z, g], ex)
             blocks = [*b.time_blocks(), Block.ball("z", 18, R), _gains_block(ctx)]
-        est = _est(ctx, F, blocks, salt)
+        est = estimate_figure(ctx, F, blocks, salt)
         # dominant term at the argmax: the trajectory part f_d^(k) or the disturbance part
         Ffd = ca.Function("fd", [b.t, b.p], [fd])
         fdv = float(np.linalg.norm(np.asarray(Ffd(est.where["t"], est.where["p"]))))
@@ -720,8 +696,6 @@ class NBClosedForms(NamedTuple):
 def _prepare_weight_sups(ctx: BoundContext) -> None:
     """Compile the sampled maps and local objectives of zeta2, zeta4, zeta5 on every
     trajectory side by side, before their estimators ask for them one after the other."""
-    from auvsym.verify import weight_sups
-
     maps, objs = [], []
     for traj in ctx.problem.trajectories:
         b = _Builder(ctx.problem, traj)
@@ -801,8 +775,6 @@ def estimate_n_b(ctx: BoundContext, _cf: NBClosedForms, *, name: str,
                  salt: int) -> list[BestEstimate]:
     """Sampled sup over each trajectory x the weight balls: zeta2 ||N_B||, zeta4 ||N_B_dot||
     at e2 = 0, zeta5 ||N_B_dot(e2) - N_B_dot(0)|| over ||e2|| <= 1 (:mod:`.weight_sups`)."""
-    from auvsym.verify import weight_sups
-
     return [BestEstimate(weight_sups.estimate(ctx, _Builder(ctx.problem, traj), name, salt),
                          traj.name) for traj in ctx.problem.trajectories]
 

@@ -19,9 +19,11 @@ from typing import Any, cast
 
 import casadi as ca
 import numpy as np
+from auvsym.verify import lift
 from scipy.optimize import minimize
 
 __all__ = ["Block", "Domain", "SupEstimate", "Evaluator", "estimate_sup", "sample_domain",
+           "estimate_window", "estimate_figure", "ESTIMATE_WINDOW_MAX",
            "local_max", "local_problem", "evaluate_samples"]
 
 
@@ -466,3 +468,33 @@ def estimate_sup(F: ca.Function, domain: Domain, *, samples: int, seed: int = 0,
              if b.kind != "fixed"}
     return SupEstimate(value=best_val, components=comp, where=where, n_samples=samples,
                        seconds=time.perf_counter() - t0, local_runs=runs)
+
+
+# ---------------------------------------------------------------------- figures
+#: The sampled window of an all-time figure's estimate is at most this many horizons long.
+ESTIMATE_WINDOW_MAX = 50.0
+
+
+def estimate_window(F, blocks) -> list[Block]:
+    """The blocks an estimate samples: for a figure that holds for every t >= 0 (F lifts to
+    angles, :func:`~auvsym.verify.lift.orbit_period`), time over [0, max(T, period)] (at most
+    :data:`ESTIMATE_WINDOW_MAX` T), so that the estimate sees the values the trajectory takes
+    after its horizon; otherwise the blocks as they are ([0, T], the figure's own domain).
+    Every sampled time is a time of the run, so the estimate stays a lower bound of the sup."""
+    if not blocks or blocks[0].name != "t":
+        return list(blocks)
+    T = float(cast(np.ndarray, blocks[0].hi)[0])
+    period = lift.orbit_period(F, 0)
+    if period is None or period <= T:
+        return list(blocks)
+    return [Block.interval("t", 0.0, min(period, ESTIMATE_WINDOW_MAX * T)), *blocks[1:]]
+
+
+def estimate_figure(ctx, F, blocks, salt, **kw) -> SupEstimate:
+    """:func:`estimate_sup` of F over ``blocks`` (time widened by :func:`estimate_window`)
+    with the sample count, multistart, seed (plus ``salt``) and evaluator of ``ctx`` (a
+    :class:`~auvsym.verify.bounds.BoundContext`)."""
+    st = ctx.settings
+    kw.setdefault("multistart", st.multistart)
+    return estimate_sup(F, Domain(tuple(estimate_window(F, blocks))), samples=st.samples,
+                        seed=st.seed + salt, evaluator=ctx.evaluator, **kw)

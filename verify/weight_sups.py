@@ -54,6 +54,8 @@ from auvsym.verify.sampling import (
     Domain,
     SupEstimate,
     _split,
+    estimate_figure,
+    estimate_window,
     local_max,
     local_problem,
 )
@@ -129,8 +131,6 @@ def estimate(ctx, b, name: str, salt: int) -> SupEstimate:
     |F_i| found, including the point rotated so that F lies along each axis (N_B and N_B_dot
     are equivariant under W_hat -> W_hat H, e2 -> H e2 for orthogonal H: F -> H F).
     """
-    from auvsym.verify.bounds import _est, estimate_window
-
     t0 = time.perf_counter()
     F, blocks = nn_function(ctx.problem, b, name)
     # the closed forms bound these figures through sup ||gamma_d^(k)|| (zeta5 also through
@@ -140,7 +140,7 @@ def estimate(ctx, b, name: str, salt: int) -> SupEstimate:
     if name == "zeta5":
         parts.append(nn.gamma_d(jet))
     blocks = estimate_window(b.fn("gammas", [], ca.vertcat(*parts)), blocks)
-    sampled = _est(ctx, F, blocks, salt)
+    sampled = estimate_figure(ctx, F, blocks, salt)
     chunk = min(_BATCH, max(int(ctx.settings.samples), 1))
     polish = _POLISH if ctx.settings.multistart > 0 else 0
     structured = structured_estimate(ctx.problem, b.traj, F, blocks, name,

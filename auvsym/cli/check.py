@@ -9,13 +9,11 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
-from collections.abc import Sequence
-from typing import Any, TextIO
+from typing import Any
 
-from tqdm import tqdm
+from auvsym.cli.common import StageProgress, config_fingerprint
 
-__all__ = ["register", "run_check_gains", "StageProgress"]
+__all__ = ["register", "run_check_gains"]
 
 
 def _positive_int(text: str) -> int:
@@ -36,63 +34,6 @@ def _int(text: str) -> int:
         raise argparse.ArgumentTypeError(f"expected an integer; received {text!r}") from None
 
 
-class StageProgress:
-    """check-gains' progress on stderr, one step per stage of the registry (tqdm); the
-    :class:`auvsym.verify.registry.Progress` protocol (plan, begin, end) and ``close``.
-
-    On a terminal: a bar that names the running stage and ends at the last one. Elsewhere
-    (a log, a pipe): one line per finished stage. ``enabled=False`` (``--quiet``) prints
-    nothing. ``name`` labels the bar and the lines (the other commands reuse this class through
-    :class:`auvsym.cli.common.Stages`).
-    """
-
-    _FORMAT = "{desc}: {percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt} [{elapsed}"
-
-    def __init__(self, stream: TextIO | None = None, *, enabled: bool = True,
-                 tty: bool | None = None, name: str = "check-gains") -> None:
-        self.stream = sys.stderr if stream is None else stream
-        self.name = name
-        self.enabled = enabled
-        self.tty = bool(self.stream.isatty()) if tty is None else tty
-        self.total = 0
-        self.done = 0
-        self.t0 = time.perf_counter()
-        self._bar: tqdm | None = None
-
-    def plan(self, stages: Sequence[str]) -> None:
-        self.total = len(stages)
-        if self.enabled and self.tty:
-            self._bar = tqdm(total=self.total, file=self.stream, desc=self.name,
-                             bar_format=self._FORMAT + "{postfix}]", ncols=100, leave=True)
-
-    def begin(self, stage: str) -> None:
-        if self._bar is not None:
-            self._bar.set_postfix_str(stage)
-
-    def end(self, stage: str) -> None:
-        self.done += 1
-        if self._bar is not None:
-            self._bar.update(1)
-        elif self.enabled:
-            line = tqdm.format_meter(self.done, max(self.total, self.done),
-                                     time.perf_counter() - self.t0, ncols=60, ascii=True,
-                                     prefix=self.name, bar_format=self._FORMAT + "]")
-            print(f"{line} {stage}", file=self.stream, flush=True)
-
-    def set_total(self, total: int) -> None:
-        """Change the number of stages planned (a stage added or skipped on the way)."""
-        self.total = max(int(total), self.done)
-        if self._bar is not None:
-            self._bar.total = self.total
-            self._bar.refresh()
-
-    def close(self) -> None:
-        if self._bar is not None:
-            self._bar.set_postfix_str("done")
-            self._bar.close()
-            self._bar = None
-
-
 def run_check_gains(problem: Any) -> tuple[dict | None, str]:
     """check-gains' result dict for ``problem`` and where it came from, or (None, why not):
     what ``auvsym simulate`` hands to :func:`auvsym.sim.validate.validate`."""
@@ -106,7 +47,6 @@ def run_check_gains(problem: Any) -> tuple[dict | None, str]:
 
 def _run(args: argparse.Namespace) -> int:
     from auvsym._io import atomic_path, atomic_write_text, check_outputs
-    from auvsym.cli.common import config_fingerprint
     from auvsym.problem import build_problem
     from auvsym.verify import check_gains
     from auvsym.verify import report as rep

@@ -7,14 +7,19 @@ from __future__ import annotations
 import argparse
 import contextlib
 import math
+import sys
+import time
 from collections.abc import Iterator, Sequence
 from typing import Any, TextIO
+
+from tqdm import tqdm
 
 __all__ = [
     "CONFIG_HELP",
     "EXIT_CODES",
     "COMMAND_EXIT_CODES",
     "add_config_command",
+    "StageProgress",
     "exit_epilog",
     "HelpFormatter",
     "add_common_options",
@@ -107,9 +112,66 @@ def positive_float(text: str) -> float:
     return value
 
 
+class StageProgress:
+    """check-gains' progress on stderr, one step per stage of the registry (tqdm); the
+    :class:`auvsym.verify.registry.Progress` protocol (plan, begin, end) and ``close``.
+
+    On a terminal: a bar that names the running stage and ends at the last one. Elsewhere
+    (a log, a pipe): one line per finished stage. ``enabled=False`` (``--quiet``) prints
+    nothing. ``name`` labels the bar and the lines (the other commands reuse this class through
+    :class:`auvsym.cli.common.Stages`).
+    """
+
+    _FORMAT = "{desc}: {percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt} [{elapsed}"
+
+    def __init__(self, stream: TextIO | None = None, *, enabled: bool = True,
+                 tty: bool | None = None, name: str = "check-gains") -> None:
+        self.stream = sys.stderr if stream is None else stream
+        self.name = name
+        self.enabled = enabled
+        self.tty = bool(self.stream.isatty()) if tty is None else tty
+        self.total = 0
+        self.done = 0
+        self.t0 = time.perf_counter()
+        self._bar: tqdm | None = None
+
+    def plan(self, stages: Sequence[str]) -> None:
+        self.total = len(stages)
+        if self.enabled and self.tty:
+            self._bar = tqdm(total=self.total, file=self.stream, desc=self.name,
+                             bar_format=self._FORMAT + "{postfix}]", ncols=100, leave=True)
+
+    def begin(self, stage: str) -> None:
+        if self._bar is not None:
+            self._bar.set_postfix_str(stage)
+
+    def end(self, stage: str) -> None:
+        self.done += 1
+        if self._bar is not None:
+            self._bar.update(1)
+        elif self.enabled:
+            line = tqdm.format_meter(self.done, max(self.total, self.done),
+                                     time.perf_counter() - self.t0, ncols=60, ascii=True,
+                                     prefix=self.name, bar_format=self._FORMAT + "]")
+            print(f"{line} {stage}", file=self.stream, flush=True)
+
+    def set_total(self, total: int) -> None:
+        """Change the number of stages planned (a stage added or skipped on the way)."""
+        self.total = max(int(total), self.done)
+        if self._bar is not None:
+            self._bar.total = self.total
+            self._bar.refresh()
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.set_postfix_str("done")
+            self._bar.close()
+            self._bar = None
+
+
 class Stages:
     """The progress of a command's long steps on stderr, drawn by
-    :class:`auvsym.cli.check.StageProgress` (a bar on a terminal, one line per finished step
+    :class:`StageProgress` (a bar on a terminal, one line per finished step
     elsewhere; nothing with ``quiet``).
 
     ``stages`` is the plan; a step not in it extends it, and :meth:`close` after a complete run
@@ -118,8 +180,6 @@ class Stages:
 
     def __init__(self, command: str, stages: Sequence[str], *, quiet: bool = False,
                  stream: TextIO | None = None, tty: bool | None = None) -> None:
-        from auvsym.cli.check import StageProgress
-
         self.progress = StageProgress(stream, enabled=not quiet, tty=tty, name=command)
         self.planned = list(stages)
         self.progress.plan(self.planned)

@@ -106,7 +106,7 @@ def load_check(args, problem) -> tuple[dict | None, str]:
     if args.check_json:
         check_made_for(args.check_data, problem, args)
         return args.check_data, f"read from {args.check_json}"
-    from auvsym.cli.check import StageProgress
+    from auvsym.cli.common import StageProgress
     from auvsym.verify import check_gains
 
     progress = StageProgress(enabled=not args.quiet)

@@ -27,7 +27,7 @@ from pydantic import (
 
 from auvsym.config.errors import format_validation_error
 from auvsym.errors import ConfigError
-from auvsym.layout import per_axis
+from auvsym.layout import NN_INPUT_SIZE, per_axis
 
 __all__ = [
     "Config",
@@ -267,7 +267,7 @@ class NetworkConfig(_Model):
                                description="V_hat(0), 19xN2")
 
     def gamma_matrix(self, which: str) -> np.ndarray:
-        n = self.hidden + 1 if which == "Gamma1" else 19
+        n = self.hidden + 1 if which == "Gamma1" else NN_INPUT_SIZE
         g = getattr(self, which)
         if isinstance(g, (int, float)):
             if g <= 0:
@@ -277,7 +277,7 @@ class NetworkConfig(_Model):
         if a.shape != (n, n):
             raise ConfigError(
                 f"network.{which}: expected a scalar or a {n}x{n} matrix "
-                f"({'N2+1' if which == 'Gamma1' else 'the NN input size 19'}); "
+                f"({'N2+1' if which == 'Gamma1' else f'the NN input size {NN_INPUT_SIZE}'}); "
                 f"received shape {a.shape}")
         try:
             with np.errstate(all="ignore"):
@@ -378,7 +378,7 @@ class Config(_Model):
         for which in ("Gamma1", "Gamma2"):
             net.gamma_matrix(which)
         W0 = net.W_hat0.build((net.hidden + 1, 6), "network.W_hat0")
-        V0 = net.V_hat0.build((19, net.hidden), "network.V_hat0")
+        V0 = net.V_hat0.build((NN_INPUT_SIZE, net.hidden), "network.V_hat0")
         with np.errstate(over="ignore"):  # an overflow is inf, which exceeds any ball
             W2, V2 = float(np.sum(W0**2)), float(np.sum(V0**2))
         if W2 > net.W_B:

@@ -15,6 +15,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from auvsym.layout import NN_INPUT_SIZE
+
 __all__ = [
     "INPUT_SIZE",
     "OUTPUT_SIZE",
@@ -32,8 +34,8 @@ __all__ = [
     "LOGISTIC_D2_MAX",
 ]
 
-#: Size of the NN input gamma_d (16): 1 + 6 + 6 + 6.
-INPUT_SIZE = 19
+#: Size of the NN input gamma_d: 1 + 6 + 6 + 6 (:data:`auvsym.layout.NN_INPUT_SIZE`).
+INPUT_SIZE = NN_INPUT_SIZE
 #: Size of the NN output (one per DOF).
 OUTPUT_SIZE = 6
 #: sup |s'| of the logistic s(x) = 1/(1 + exp(-x)): s' = s(1 - s) <= 1/4 at x = 0.

@@ -32,8 +32,8 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from auvsym.control.base import Controller, register_controller
+from auvsym.control.baselines import linear_part, validated_settings, vector6
 from auvsym.control.computed_torque import nominal_vehicle
-from auvsym.control.rise import linear_part, validated_settings, vector6
 from auvsym.layout import Layout, per_axis
 from auvsym.model import kinematics as kin
 
