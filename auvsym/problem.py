@@ -219,6 +219,33 @@ class Problem:
             out._loops[i] = twin
         return out
 
+    #: Config sections a copy may change without assembling anything again: they carry
+    #: numbers read when used (x(0), the region, the settings), never symbols.
+    NUMERIC_SECTIONS = ("initial_state", "region", "estimation", "simulation")
+
+    def replace(self, **sections) -> Problem:
+        """This problem with config ``sections`` replaced (each a section model or its
+        mapping), through the config's validation: the numeric sections of
+        :data:`NUMERIC_SECTIONS` give a copy that shares everything symbolic (the error system,
+        the closed loops); any other section assembles a new Problem from the new config."""
+        unknown = sorted(set(sections) - set(cfgmod.Config.model_fields) - {"base_dir"})
+        if unknown:
+            raise ConfigError(f"replace: unknown config section(s) {', '.join(unknown)}")
+        data = self.config.model_dump()
+        for k, v in sections.items():
+            data[k] = v.model_dump() if hasattr(v, "model_dump") else v
+        config = cfgmod.schema.from_dict(data, base_dir=self.config.base_dir,
+                                         source="replace")
+        if not set(sections) <= set(self.NUMERIC_SECTIONS):
+            return Problem(config)
+        out = copy.copy(self)
+        out.config = config
+        out.region, out.estimation, out.simulation = (config.region, config.estimation,
+                                                      config.simulation)
+        out.cos_min = config.region.cos_min
+        out._loops = dict(self._loops)
+        return out
+
     def with_controller(self, controller: Controller, plant_vehicle=None) -> Problem:
         """A copy of this problem flown by ``controller`` and, if given, with the plant on
         another vehicle model (a model-error copy: the disturbance, current and allocation rule

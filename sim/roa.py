@@ -44,7 +44,6 @@ trajectory, compile) in ``_RADIUS_MAPS``, as :mod:`auvsym.sim.montecarlo` keeps 
 
 from __future__ import annotations
 
-import copy
 import csv
 import functools
 import io
@@ -362,16 +361,11 @@ def _gains_dict(gains) -> dict | None:
 
 
 def problem_with_initial_state(problem: Any, eta0, nu0) -> Any:
-    """A copy of ``problem`` whose config starts at (eta0, nu0); everything symbolic is shared
-    (the closed loops are rebuilt, since x(0) and e2(0) come from the initial state)."""
-    from auvsym.config.schema import InitialStateConfig
-
-    ic = InitialStateConfig(eta=[float(v) for v in np.ravel(eta0)],
-                            nu=[float(v) for v in np.ravel(nu0)])
-    out = copy.copy(problem)
-    out.config = problem.config.model_copy(update={"initial_state": ic})
-    out._loops = {}
-    return out
+    """A copy of ``problem`` whose config starts at (eta0, nu0) (:meth:`Problem.replace
+    <auvsym.problem.Problem.replace>`: everything symbolic is shared; x(0) and e2(0) come from
+    the initial state when used)."""
+    return problem.replace(initial_state={"eta": [float(v) for v in np.ravel(eta0)],
+                                          "nu": [float(v) for v in np.ravel(nu0)]})
 
 
 def theorem_task(ctx: tuple, item: tuple) -> dict:
