@@ -24,10 +24,10 @@ config once and loads the compiled libraries through the compile cache
 loaded, a missing one, e.g. on another host, is built there).
 
 The per-process memo: :func:`problem_for` keeps one :class:`~auvsym.problem.Problem` per
-config hash and :func:`kernel_for` one :class:`Kernel` per (config hash, settings) in
-module-level dictionaries of the worker process (``_PROBLEMS``, ``_KERNELS``). They only cache
-objects built from their key, never settings toggled at run time; a new config or new settings
-make a new entry, and the entries live as long as the worker process.
+config hash and :func:`kernel_for` one :class:`Kernel` per (config hash, settings) in the
+worker process's memo (:mod:`auvsym.sim.memo`, the one place of every such cache). They only
+cache objects built from their key, never settings toggled at run time; a new config or new
+settings make a new entry, and the entries live as long as the worker process.
 """
 
 from __future__ import annotations
@@ -44,6 +44,7 @@ import casadi as ca
 import numpy as np
 from auvsym.sim import engine as _engine
 from auvsym.sim.engine import MapResult, TaskFailure
+from auvsym.sim.memo import memoized
 from auvsym.sim.simulator import BufferedCall, Simulator, resolve_settings
 
 from auvsym.errors import ConfigError, UsageError
@@ -106,29 +107,19 @@ class ProblemSource:
         return cls(cfg, hashlib.sha256(blob.encode()).hexdigest())
 
 
-_PROBLEMS: dict[str, Any] = {}
-_KERNELS: dict[tuple, Kernel] = {}
-
-
 def problem_for(source: ProblemSource) -> Any:
-    """The worker process's Problem for ``source``, built on first use (the memo
-    ``_PROBLEMS``, keyed by the config hash)."""
+    """The worker process's Problem for ``source``, built on first use (:mod:`.memo`, keyed
+    by the config hash)."""
     from auvsym.problem import build_problem
 
-    pb = _PROBLEMS.get(source.key)
-    if pb is None:
-        pb = _PROBLEMS[source.key] = build_problem(source.config)
-    return pb
+    return memoized("problem", source.key, lambda: build_problem(source.config))
 
 
 def kernel_for(source: ProblemSource, settings: KernelSettings) -> Kernel:
-    """The worker process's :class:`Kernel` for (config, settings), built on first use (the
-    memo ``_KERNELS``); its compiled code is loaded from the compile cache by source hash."""
-    key = (source.key, settings)
-    k = _KERNELS.get(key)
-    if k is None:
-        k = _KERNELS[key] = Kernel(problem_for(source), settings)
-    return k
+    """The worker process's :class:`Kernel` for (config, settings), built on first use
+    (:mod:`.memo`); its compiled code is loaded from the compile cache by source hash."""
+    return memoized("kernel", (source.key, settings),
+                    lambda: Kernel(problem_for(source), settings))
 
 
 # ---------------------------------------------------------------------- kernel

@@ -39,7 +39,7 @@ radius that does not converge is *outside the certificate (sampled at R Hz)*, co
 named, not a contradiction (``auvsym roa`` exits 6).
 
 The per-process memo :func:`radius_map_for` keeps one :class:`RadiusMap` per (config hash,
-trajectory, compile) in ``_RADIUS_MAPS``, as :mod:`auvsym.sim.montecarlo` keeps kernels.
+trajectory, compile) in the process's memo (:mod:`auvsym.sim.memo`), as the kernels.
 """
 
 from __future__ import annotations
@@ -55,6 +55,7 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+from auvsym.sim.memo import memoized
 from auvsym.sim.montecarlo import (
     Engine,
     KernelSettings,
@@ -293,16 +294,11 @@ class RadiusMap:
                            eta0=eta0[0], nu0=nu0[0], pitch_ok=bool(abs(cth[0]) >= self.cos_min))
 
 
-_RADIUS_MAPS: dict[tuple, RadiusMap] = {}
-
-
 def radius_map_for(source: ProblemSource, index: int = 0, compile: bool = True) -> RadiusMap:
-    """The process's :class:`RadiusMap` for (config, trajectory, compile), built once."""
-    key = (source.key, index, compile)
-    rm = _RADIUS_MAPS.get(key)
-    if rm is None:
-        rm = _RADIUS_MAPS[key] = RadiusMap(problem_for(source), index, compile)
-    return rm
+    """The process's :class:`RadiusMap` for (config, trajectory, compile), built once
+    (:mod:`auvsym.sim.memo`)."""
+    return memoized("radius map", (source.key, index, compile),
+                    lambda: RadiusMap(problem_for(source), index, compile))
 
 
 def direction(seed: int, radius_index: int, run_index: int) -> np.ndarray:
