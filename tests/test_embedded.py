@@ -144,7 +144,7 @@ def test_export_needs_the_rise_nn_controller(paper_config_dict, tmp_path):
 
 def test_float_math_renames_only_libm_calls():
     src = "y = tanh(x) + casadi_fmax(a, b) + sqrt (c) + my_sin(d) + fmax(e, f);"
-    assert embedded._float_math(src) == (
+    assert embedded.float_math(src) == (
         "y = tanhf(x) + casadi_fmax(a, b) + sqrtf(c) + my_sin(d) + fmaxf(e, f);")
 
 
@@ -160,10 +160,10 @@ def test_float_sources_call_float_math(problem):
 def test_generated_header_sizes_are_parsed(problem):
     step, init = embedded.c_functions(problem, 1000.0)
     srcs = embedded.generate_sources([step, init], "g", "double")
-    sizes = embedded._header_sizes(srcs["g.h"], "step")
+    sizes = embedded.header_sizes(srcs["g.h"], "step")
     assert sizes["SZ_ARG"] == 12 and sizes["SZ_RES"] == 4
     with pytest.raises(CodegenError, match="lacks"):
-        embedded._header_sizes(srcs["g.h"], "nonexistent")
+        embedded.header_sizes(srcs["g.h"], "nonexistent")
 
 
 def test_vectors_come_from_the_python_controller(problem, short_vectors):
@@ -342,7 +342,7 @@ def test_generated_arguments_follow_the_signature(problem, layout_folder):
     res = re.findall(r"work->res\[(\d+)\] = (?:\w+->)?(\w+)", body)
     assert [n for _, n in res] == ["tau", "next", "e1", "e2"]
     header = (layout_folder / "lay_gen.h").read_text()
-    assert embedded._header_sizes(header, "lay_step_gen")["SZ_ARG"] == len(sig.step_args)
+    assert embedded.header_sizes(header, "lay_step_gen")["SZ_ARG"] == len(sig.step_args)
 
 
 # ----------------------------------------------------------------------------- compiled

@@ -228,6 +228,15 @@ class RiseNN(Controller):
         return ca.Function("controller_step", list(ins), [tau, x_next, e1, e2],
                            list(LAW_INPUTS), list(STEP_OUTPUTS))
 
+    def step_head(self, eta, nu, jet, f_d_hat, v, e2_0, gains: GainSymbols, dt: float) -> dict:
+        """The part of :meth:`step` outside the network, given the NN output ``f_d_hat``:
+        ``e1, e2`` of (5), (8), (9), ``tau = f_d_hat + mu`` (18), (19) and ``v_next = v + dt
+        v_dot`` (20), by the same methods :meth:`step` composes (the C export's ``loops``
+        kernel runs the network and the weight updates as C loops around it)."""
+        e1, e2 = self.tracking_errors(eta, nu, jet, gains.k1)
+        return {"tau": f_d_hat + self.mu(e2, e2_0, v, gains), "e1": e1, "e2": e2,
+                "v_next": v + dt * self.v_dot(e2, gains)}
+
     def initial_state(self) -> np.ndarray:
         """x_c(0) = [vec W_hat(0); vec V_hat(0); v(0) = 0]."""
         return self.pack_state(self.W_hat0, self.V_hat0, np.zeros(6))
