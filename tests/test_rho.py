@@ -18,7 +18,7 @@ import casadi as ca
 import numpy as np
 import pytest
 from auvsym.verify import rho as rh
-from auvsym.verify.bounds import BoundContext, BoundSettings, _Builder, _z_syms
+from auvsym.verify.bounds import BoundContext, BoundSettings, Builder, z_syms
 from auvsym.verify.sampling import Evaluator
 
 import auvsym
@@ -61,8 +61,8 @@ def _max_ratio_per_radius(problem, s_grid, seed: int) -> np.ndarray:
     rng = np.random.default_rng(seed)
     out = np.zeros(len(s_grid))
     for traj in problem.trajectories:
-        b = _Builder(problem, traj)
-        z = _z_syms()
+        b = Builder(problem, traj)
+        z = z_syms()
         W, V = ca.SX.sym("W", c.n_W), ca.SX.sym("V", c.n_V)
         Nt = es.N_tilde_function(z[0:6], z[6:12], z[12:18], ca.reshape(W, *c.W_shape),
                                  ca.reshape(V, *c.V_shape), b.jet, ca.DM(problem.gain_vector))
@@ -215,7 +215,7 @@ def test_structured_starts_lie_in_the_ball_and_reach_the_linearisation():
     """The candidates of :func:`verify.rho._structured_starts` lie in each ball of the grid
     and in the weight balls, and on the linear vehicle (dh/dz constant in z at rest) the best
     of them attains ||dh/dz(0)||_2 at t = 0 to first order, from samples alone."""
-    from auvsym.verify.bounds import GAINS_SIZE, _gains_block, _weight_blocks
+    from auvsym.verify.bounds import GAINS_SIZE, gains_block, weight_blocks
     from auvsym.verify.sampling import Block, Domain, sample_domain
 
     problem = auvsym.build_problem(LINEAR)
@@ -223,16 +223,16 @@ def test_structured_starts_lie_in_the_ball_and_reach_the_linearisation():
     ctx = BoundContext(problem, problem.gains, settings, Evaluator(compile=False))
     c, es = problem.controller, problem.error_system
     traj = problem.trajectories[0]
-    b = _Builder(problem, traj)
-    z = _z_syms()
+    b = Builder(problem, traj)
+    z = z_syms()
     W, V = ca.SX.sym("W", c.n_W), ca.SX.sym("V", c.n_V)
     g = ca.SX.sym("g", GAINS_SIZE)
     Nt = es.N_tilde_function(z[0:6], z[6:12], z[12:18], ca.reshape(W, *c.W_shape),
                              ca.reshape(V, *c.V_shape), b.jet, g)
     F = b.fn("rho", [z, W, V, g], Nt / ca.sqrt(ca.sumsqr(z) + 1e-300))
     R = problem.region.R_op
-    blocks = [*b.time_blocks(), Block.ball("z", 18, R), *_weight_blocks(problem),
-              _gains_block(ctx)]
+    blocks = [*b.time_blocks(), Block.ball("z", 18, R), *weight_blocks(problem),
+              gains_block(ctx)]
     rng = np.random.default_rng(0)
     cols = sample_domain(Domain(tuple(blocks)), 200, rng)
     d = rng.normal(size=(18, 200))

@@ -49,7 +49,7 @@ def _true_sups(problem):
     series' largest norm and largest components, over both trajectories."""
     out: dict[str, tuple[float, np.ndarray]] = {}
     for traj in problem.trajectories:
-        b = bd._Builder(problem, traj)
+        b = bd.Builder(problem, traj)
         t = np.union1d(np.linspace(0, traj.horizon, 20001),
                        T0 + np.linspace(-8 * WIDTH, 8 * WIDTH, 40001))
         t = t[t <= traj.horizon]
@@ -144,14 +144,14 @@ def test_jbar_and_delta_over_the_set(spike):
 def test_a_member_without_a_bound_leaves_the_set_without_one(monkeypatch):
     """Interval arithmetic withheld on one trajectory (the spike, the only one with horizon
     20): no figure over the set may be called certified."""
-    real = bd._certify
+    real = bd.core.certify
 
     def withheld(F, blocks, settings, *args, **kwargs):
         if any(bl.name == "t" and bl.box()[1][0] == 20.0 for bl in blocks):
             return bd.Certified(None, None, "withheld by the test")
         return real(F, blocks, settings, *args, **kwargs)
 
-    monkeypatch.setattr(bd, "_certify", withheld)
+    monkeypatch.setattr(bd.core, "certify", withheld)
     problem = auvsym.build_problem(spike_config(horizon_calm=19.0))
     b = estimate_bounds(problem, FEW)
     for group in ("eta_d", "gamma_d"):

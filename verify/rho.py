@@ -20,14 +20,14 @@ from auvsym.verify import lift
 from auvsym.verify.bounds import (
     GAINS_SIZE,
     BoundContext,
-    _Builder,
-    _gains_block,
-    _kappa,
-    _set_horizon,
-    _weight_blocks,
-    _z_syms,
+    Builder,
+    gains_block,
     joint_domain,
+    kappa,
     lift_blocks,
+    set_horizon,
+    weight_blocks,
+    z_syms,
 )
 from auvsym.verify.figures import Curve
 from auvsym.verify.sampling import (
@@ -79,7 +79,7 @@ def _structured_starts(ctx: BoundContext, b, F, cols, nrm, rad, s_grid, rng
     and of the best samples, for the fractions :data:`SEED_FRACTIONS`; the weights those of
     the ball's best sample. Every point lies in the ball and the weight balls (as sampled)."""
     es = ctx.problem.error_system
-    z = _z_syms()
+    z = z_syms()
     g = ca.DM(gain_vector(ctx.gains))
     h = es.S_function(z[0:6], z[6:12], z[12:18], b.jet, g)[1] + z[6:12]
     J = b.fn("dh_dz_seed", [z], ca.jacobian(h, z))
@@ -149,8 +149,8 @@ def estimate_rho(ctx: BoundContext, _shared: None) -> RhoEstimate:
     dominant = ""
     rng = np.random.default_rng(settings.seed + 41)
     for traj in problem.trajectories:
-        b = _Builder(problem, traj)
-        z = _z_syms()
+        b = Builder(problem, traj)
+        z = z_syms()
         W = ca.SX.sym("W", c.n_W)
         V = ca.SX.sym("V", c.n_V)
         Wm, Vm = ca.reshape(W, *c.W_shape), ca.reshape(V, *c.V_shape)
@@ -158,8 +158,8 @@ def estimate_rho(ctx: BoundContext, _shared: None) -> RhoEstimate:
         Nt = es.N_tilde_function(z[0:6], z[6:12], z[12:18], Wm, Vm, b.jet, g)
         ratio = Nt / ca.sqrt(ca.sumsqr(z) + 1e-300)
         F = b.fn("rho", [z, W, V, g], ratio)
-        blocks = [*b.time_blocks(), Block.ball("z", 18, R), *_weight_blocks(problem),
-                  _gains_block(ctx)]
+        blocks = [*b.time_blocks(), Block.ball("z", 18, R), *weight_blocks(problem),
+                  gains_block(ctx)]
         n = settings.samples
         # the map and the local objective (the same for every ball radius) side by side
         ctx.evaluator.prepare([(F, chunk_for(n))],
@@ -264,8 +264,8 @@ def update_law_constant(problem, g1: float, g01: float) -> float:
       sqrt(W_B) g1 g0 ||e2||.
     """
     c = problem.controller
-    k1, l1 = _kappa(c.Gamma1)
-    k2, l2 = _kappa(c.Gamma2)
+    k1, l1 = kappa(c.Gamma1)
+    k2, l2 = kappa(c.Gamma2)
     return update_law_coefficient(k1 * l1, k2 * l2, c.W_B, c.V_B, c.W_shape[0] - 1, g1, g01)
 
 
@@ -284,8 +284,8 @@ def _rho_parts(ctx: BoundContext, traj, s_grid) -> RhoBoundParts:
     problem, settings = ctx.problem, ctx.settings
     es = problem.error_system
     g = ca.DM(gain_vector(ctx.gains))
-    b = _Builder(problem, traj)
-    z = _z_syms()
+    b = Builder(problem, traj)
+    z = z_syms()
     S_dot = es.S_function(z[0:6], z[6:12], z[12:18], b.jet, g)[1]
     h = S_dot + z[6:12]
     # every t >= 0 when h's sinusoids of t lift to angles (then every derivative of h in z
@@ -640,7 +640,7 @@ def rho_curve(ctx: BoundContext, _shared: None, est: RhoEstimate) -> Curve:
     if not ctx.settings.certify:
         return Curve("rho", est.s, est.values, None, dominant=est.dominant,
                      note=f"{RHO_NOTE}; bound not requested (--no-certify)",
-                     t_domain=_set_horizon(ctx.problem))
+                     t_domain=set_horizon(ctx.problem))
     parts = [_rho_parts(ctx, traj, est.s) for traj in ctx.problem.trajectories]
     per_traj = []
     missing = []
@@ -655,7 +655,7 @@ def rho_curve(ctx: BoundContext, _shared: None, est: RhoEstimate) -> Curve:
         note += ("; not certified: interval arithmetic gave no finite bound on trajectory " +
                  ", ".join(f"`{m}`" for m in missing))
         return Curve("rho", est.s, est.values, None, dominant=est.dominant, note=note,
-                     t_domain=_set_horizon(ctx.problem))
+                     t_domain=set_horizon(ctx.problem))
     bound = np.maximum.accumulate(np.maximum.reduce(per_traj))
     # the estimate is attained: a bound below it would be a bug of the first order
     if np.any(est.values > bound * (1 + 1e-9)):

@@ -99,7 +99,7 @@ def nn_function(problem, b, name: str) -> tuple[ca.Function, list[Block]]:
     Inputs (t, p, W_hat, V_hat) and, for zeta5, e2 (the unit ball ``e2_unit``); W_hat and
     V_hat are column-major vecs of (N2 + 1, 6) and (19, N2). zeta2: N_B; zeta4: N_B_dot at
     e2 = 0; zeta5: N_B_dot(e2) - N_B_dot(0). ``b`` is the trajectory's function builder
-    (``bounds._Builder``).
+    (``bounds.Builder``).
     """
     if name not in ZETA_NAMES:
         raise ValueError(f"weight sups: unknown figure {name!r}; known: {', '.join(ZETA_NAMES)}")
@@ -126,7 +126,7 @@ def estimate(ctx, b, name: str, salt: int) -> SupEstimate:
     """One trajectory's estimate of ``name`` (zeta2, zeta4 or zeta5): the larger of the
     generic sampled estimate and the structured one (:func:`structured_estimate`).
 
-    ``b`` is the trajectory's function builder (``bounds._Builder``). The value is ||F|| at
+    ``b`` is the trajectory's function builder (``bounds.Builder``). The value is ||F|| at
     ``where`` (evaluated again there), a point of the balls; ``components`` are the largest
     |F_i| found, including the point rotated so that F lies along each axis (N_B and N_B_dot
     are equivariant under W_hat -> W_hat H, e2 -> H e2 for orthogonal H: F -> H F).
