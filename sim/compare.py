@@ -46,6 +46,7 @@ from typing import Any
 
 import numpy as np
 from auvsym.sim import integrate, outputs
+from auvsym.sim.plots import save_figures
 from scipy.integrate import trapezoid
 
 from auvsym.errors import ConfigError
@@ -520,11 +521,4 @@ def write_figures(outdir, res: CompareResult, svg: bool = False) -> list:
     fig.tight_layout()
     figs["compare_effort"] = fig
 
-    written = []
-    for name, f in figs.items():
-        for ext in ("png", "svg") if svg else ("png",):
-            p = out / f"{name}.{ext}"
-            f.savefig(p, dpi=110)
-            written.append(p)
-        plt.close(f)
-    return written
+    return save_figures(plt, figs, out, svg, dpi=110)

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["FIGURES", "write_figures"]
+__all__ = ["FIGURES", "write_figures", "save_figures"]
 
 #: Figure names, each written as NAME.png (and NAME.svg on request).
 FIGURES = ("fig2_tracking_errors", "control", "weights", "path3d")
@@ -126,11 +126,17 @@ def write_figures(outdir, series: dict, svg: bool = False) -> list[Path]:
     if "W_norm" in series:  # the network's weights (RISE + NN only)
         figs["weights"] = _weights(plt, t, series["W_norm"], series["V_norm"])
     figs["path3d"] = _path(plt, series["eta"], series["eta_d"])
+    return save_figures(plt, figs, out, svg, dpi=120)
+
+
+def save_figures(plt, figs: dict, out, svg: bool, dpi: int) -> list:
+    """Write each figure of ``figs`` (name -> figure) as ``out/<name>.png`` (and ``.svg`` with
+    ``svg``), close it, and return the paths written."""
     written = []
     for name, fig in figs.items():
         for ext in ("png", "svg") if svg else ("png",):
             p = out / f"{name}.{ext}"
-            fig.savefig(p, dpi=120)
+            fig.savefig(p, dpi=dpi)
             written.append(p)
         plt.close(fig)
     return written
