@@ -410,8 +410,9 @@ def _h_ratio_bounds(b, z, h, s_grid, all_time: bool = False
         radii2 = np.unique(np.concatenate([s_grid, smax * np.arange(
             1, RADIAL_STEPS_SECOND + 1) / RADIAL_STEPS_SECOND]))
         second = _second_order(b, z, Jh, radii2, all_time)
+    taylor = _taylor_bounds(b, z, h, s_grid, all_time)
     out: list[float | None] = []
-    for s in s_grid:
+    for j_s, s in enumerate(s_grid):
         w1, _, n = _radial_weights(radii, float(s))
         if any(v is None for v in L1[:n]):
             first = None
@@ -424,6 +425,9 @@ def _h_ratio_bounds(b, z, h, s_grid, all_time: bool = False
             if all(v is not None for v in lam2[:n2]):
                 so = _up(a0 + _up(float(s) * np.einsum("j,jp->p", w2, np.array(lam2[:n2]))))
                 best = so if best is None else np.minimum(best, so)
+        if taylor is not None:  # inf on the pieces where the model was refused
+            tb = taylor[j_s]
+            best = tb if best is None else np.minimum(best, tb)
         out.append(None if best is None or not np.all(np.isfinite(best))
                    else float(np.max(best)) * (1 + 1e-10))
     how = ("||h(z)|| / ||z|| (h = S_dot + e2, h(0) = 0) by the mean value theorem along the "
@@ -437,7 +441,57 @@ def _h_ratio_bounds(b, z, h, s_grid, all_time: bool = False
         how += ("; per piece the smaller of that and the second-order form ||dh/dz(0)||_2 + "
                 "s sum_j int (1 - tau) dtau lambda(tau_j s), lambda bounding the second "
                 "derivative of h block by block (e1, e2, r; h is linear in r) and row by row")
+    if taylor is not None:
+        how += ("; per piece also the ball Taylor model of h (verify/taylor.py: every node of "
+                "h's graph as c + a^T z + q, |q| <= Q ||z||^2 on the ball ||z|| <= s, sign(u) "
+                "u rewritten as |u|), ||h(z)|| / ||z|| <= ||[A]||_2 + s ||Q||_2")
     return out, how
+
+
+def _taylor_bounds(b, z, h, s_grid, all_time: bool = False,
+                   pieces: int = TIME_PIECES) -> list[np.ndarray] | None:
+    """Per s of the grid, per time piece, a bound of sup ||h(z)|| / ||z|| over the ball of
+    radius s by the ball Taylor model of h (:mod:`.taylor`, :func:`.taylor.ratio_bounds`):
+    inf on the pieces where the model was refused; None when it does not apply at all (an
+    operation without a rule, or ``all_time`` and h does not lift). The pieces are those of
+    :func:`_piecewise_matrix_norms` (the first coordinate of the time block, or of the
+    lifted angles with ``all_time``)."""
+    from auvsym.verify import taylor as tm
+
+    F = b.fn("h_taylor", [z], h)
+    blocks = [*b.time_blocks(), Block.ball("z", 18, float(np.max(s_grid)))]
+    if all_time:
+        lifted, first, _split, domain, _factor = lift_blocks(F, blocks)
+        if domain != lift.ALL_TIME:
+            return None
+        if first and first[0].name == "angles":
+            F = lifted
+            blocks = [first[0], *blocks[1:]]
+    x = ca.SX.sym("x", sum(bl.size for bl in blocks))
+    args, j = [], 0
+    for bl in blocks:
+        args.append(x[j : j + bl.size])
+        j += bl.size
+    G = ca.Function("G", [x], [F(*args)])
+    n_w = j - 18
+    try:
+        model = tm.BallTaylor(G, slice(n_w, n_w + 18))
+    except (NotImplementedError, ValueError, RuntimeError):
+        return None
+    boxes = [bl.box() for bl in blocks[:-1]]
+    lo = np.concatenate([bx[0] for bx in boxes] + [np.zeros(18)])
+    hi = np.concatenate([bx[1] for bx in boxes] + [np.zeros(18)])
+    L = np.repeat(lo[:, None], pieces, axis=1)
+    H = np.repeat(hi[:, None], pieces, axis=1)
+    edges = np.linspace(lo[0], hi[0], pieces + 1)
+    edges[0], edges[-1] = lo[0], hi[0]
+    L[0], H[0] = edges[:-1], edges[1:]
+    k = len(s_grid)
+    # the radii a little above the grid's (as for the other enclosures)
+    radii = np.repeat(np.asarray(s_grid, float) * (1 + 1e-12), pieces)
+    enc = model.evaluate(np.tile(L, k), np.tile(H, k), radii)
+    bound = tm.ratio_bounds(enc, radii, _interval_matrix_norm)
+    return [bound[i * pieces:(i + 1) * pieces] for i in range(k)]
 
 
 #: Radii at which the ball is also covered by the 18 boxes of :func:`_cover_norms`.

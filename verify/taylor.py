@@ -1,0 +1,458 @@
+"""Ball Taylor models: enclosures of an SX function on a ball of its z-input, as an affine
+part plus a quadratic remainder (used by :mod:`.rho` for sup ||h(z)|| / ||z||).
+
+For a Function ``F(x)`` whose input holds a block z in R^n (the ball ||z|| <= s) and other
+entries w in a box (time, parameters), every node v of the graph is represented, for every
+z in the ball and every w in the box, by
+
+    v(z, w) = c(w) + a(z, w)^T z + q(z, w),   c(w) = v(0, w) in [c],  a(z, w) in [a],
+    |q(z, w)| <= Q ||z||^2,
+
+with [c] an interval, [a] an interval vector, Q >= 0 a float; plus a range enclosure of v
+over the ball and the box (the Taylor model's own range, intersected with the plain interval
+enclosure). c is the node's exact value at z = 0: each rule below keeps that, so for an
+output with v(0, w) = 0 for every w, v(z, w) = a(z, w)^T z + q(z, w) and the interval [c]
+(which then only contains 0, widened by rounding) never enters a bound of v / ||z||.
+
+Rules (||a|| is the 2-norm of the vector of magnitudes max(|a_lo|, |a_hi|), and
+|a^T z| <= ||a|| ||z||; every float bound is rounded outward):
+
+- inputs: z_i -> c = 0, a = e_i, Q = 0; the entries of w and constants are plain intervals
+  (a = 0, Q = 0, stored without a; every operation on plain intervals alone is
+  :mod:`.interval`'s rule);
+- add, sub, neg, twice: componentwise, the Q add (scale by 2);
+- mul: x y = cx cy + (cx ay + cy ax)^T z + R, with |R| <= [||ax|| ||ay|| + s (||ax|| Qy +
+  Qx ||ay||) + |cx| Qy + |cy| Qx + s^2 Qx Qy] ||z||^2 (expand (cx + ax^T z + qx)(cy +
+  ay^T z + qy); |ax^T z + qx| <= (||ax|| + Qx s) ||z||);
+- smooth unary f (sin, cos, tan, exp, log, sqrt, inv, sq): with X a range of x over the
+  ball, Taylor's theorem with the Lagrange remainder at xi between c and x (both in X):
+  f(x) = f(c) + f'(c) d + f''(xi) d^2 / 2, d = a^T z + q, so a' = f'([c]) a and Q' =
+  |f'([c])| Q + sup|f''(X)| (||a|| + Q s)^2 / 2; refused (the column flagged) where X leaves
+  the domain of f or f'' (0 for inv, x <= 0 for sqrt and log, a pole of tan);
+- div: x * inv(y);
+- fabs: |x| - |c| = sigma (x - c) with sigma in [-1, 1] (the reverse triangle inequality),
+  sigma = 1 (-1) where X >= 0 (<= 0): a' = sigma a (a' in [-|a|, |a|] when sigma is not
+  fixed), Q' = Q;
+- sign and the other piecewise-constant operations (comparisons, floor, ...): a plain
+  constant where their interval value over the ball is one point, else refused;
+- any other operation on a node that depends on z: refused.
+
+sign(u) with 0 in the range of u is not O(||z||) close to sign(u(0)). In the h of
+:mod:`.rho` it only occurs as the derivative of |u| (AD of |nu| nu: sign(nu) nu_dot nu), in
+products that also hold u itself: :func:`rewrite_sign_products` rewrites sign(u) * w * u into
+w * |u| (the same real function: sign(u) u = |u| for every real u) before evaluation.
+
+A refused column is flagged in ``ok``: the caller falls back to other bounds there.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import casadi as ca
+import numpy as np
+from auvsym.verify import interval as iv
+
+__all__ = ["rewrite_sign_products", "BallTaylor", "TaylorEnclosure", "ratio_bounds"]
+
+_INF = np.inf
+#: Relative slack for a float expression of nonnegative terms (sums, products, one sqrt) of
+#: at most a few dozen operations, each with a relative error of at most eps / 2.
+_REL = 1e-12
+_ABS = 1e-300
+
+
+def _grow(x):
+    """A float expression of nonnegative terms, rounded up (see :data:`_REL`)."""
+    return np.asarray(x) * (1.0 + _REL) + _ABS
+
+
+def _mag(lo, hi):
+    return np.maximum(np.abs(lo), np.abs(hi))
+
+
+def _norm_mag(alo, ahi):
+    """Upper bound of ||a||_2 over the interval vector (axis 0), scaled against underflow."""
+    m = _mag(alo, ahi)
+    top = np.max(m, axis=0)
+    safe = np.where(top > 0, top, 1.0)
+    return np.where(top > 0, _grow(top * np.sqrt(np.sum((m / safe) ** 2, axis=0))), 0.0)
+
+
+# ---------------------------------------------------------------- the sign rewrite
+def _root(reg, w, negs):
+    """(base, polarity) of a register's value: NEG nodes peeled (x = polarity * base)."""
+    return negs.get(reg, (w[reg], 1.0))
+
+
+def rewrite_sign_products(F: ca.Function) -> ca.Function:
+    """F with every product sign(u) * w1 * ... * wk * u (a chain of multiplications, in any
+    order, through negations, that holds sign(u) and u itself, also as -u) rebuilt as
+    +-w1 * ... * wk * |u|. The same real function everywhere (sign(u) u = |u|, sign(-u) =
+    -sign(u)); the other nodes are rebuilt unchanged (CasADi may fold trivial operations)."""
+    F = iv._as_sx_function(F)
+    ins = [ca.SX.sym(f"x{i}", F.sparsity_in(i)) for i in range(F.n_in())]
+    outs: list[dict[int, ca.SX]] = [{} for _ in range(F.n_out())]
+    w: dict[int, ca.SX] = {}
+    negs: dict[int, tuple[ca.SX, float]] = {}
+    # a register holding sign(u) * rest: (u, polarity, rest)
+    rec: dict[int, tuple[ca.SX, float, ca.SX]] = {}
+    for k in range(F.n_instructions()):
+        op = F.instruction_id(k)
+        i_ = list(F.instruction_input(k))
+        o_ = list(F.instruction_output(k))
+        if op == ca.OP_OUTPUT:
+            outs[o_[0]][o_[1]] = w[i_[0]]
+            continue
+        o = o_[0]
+        new_neg = new_rec = None
+        if op == ca.OP_INPUT:
+            val = ins[i_[0]].nz[i_[1]]
+        elif op == ca.OP_CONST:
+            val = ca.SX(float(F.instruction_constant(k)))
+        elif op == ca.OP_ASSIGN:
+            val = w[i_[0]]
+            new_neg, new_rec = negs.get(i_[0]), rec.get(i_[0])
+        elif op == ca.OP_MUL:
+            a, b = i_[0], i_[1]
+            val = None
+            for x, y in ((a, b), (b, a)):
+                if x in rec and y not in rec:
+                    u, pol, rest = rec[x]
+                    base, py = _root(y, w, negs)
+                    if ca.is_equal(base, u, 0):
+                        val = (pol * py) * (rest * ca.fabs(u))
+                    else:
+                        new_rec = (u, pol, rest * w[y])
+                    break
+            if val is None:
+                val = w[a] * w[b]
+        elif op in (ca.OP_NEG, ca.OP_SIGN):
+            a = i_[0]
+            val = ca.SX.unary(op, w[a])
+            base, pol = _root(a, w, negs)
+            if op == ca.OP_NEG:
+                new_neg = (base, -pol)
+                if a in rec:
+                    u, p, rest = rec[a]
+                    new_rec = (u, -p, rest)
+            else:
+                new_rec = (base, pol, ca.SX(1.0))
+        else:
+            n_args = 2 if _is_binary(op) else 1
+            args = [w[j] for j in i_[:n_args]]
+            val = (ca.SX.binary(op, args[0], args[1]) if n_args == 2
+                   else ca.SX.unary(op, args[0]))
+        w[o] = val
+        negs.pop(o, None)
+        rec.pop(o, None)
+        if new_neg is not None:
+            negs[o] = new_neg
+        if new_rec is not None:
+            rec[o] = new_rec
+    out_sx = []
+    for j in range(F.n_out()):
+        sp = F.sparsity_out(j)
+        vals = [outs[j].get(i, ca.SX(0.0)) for i in range(sp.nnz())]
+        out_sx.append(ca.SX(sp, ca.vertcat(*vals)) if vals else ca.SX(sp))
+    return ca.Function(F.name() + "_signs", ins, out_sx)
+
+
+_BINARY_OPS = frozenset(iv._BINARY) | {ca.OP_CONSTPOW, ca.OP_POW}
+
+
+def _is_binary(op) -> bool:
+    return op in _BINARY_OPS
+
+
+# ---------------------------------------------------------------- the model
+class _P(NamedTuple):
+    """A plain interval (independent of z on the ball), with a refusal flag."""
+
+    lo: np.ndarray
+    hi: np.ndarray
+    bad: np.ndarray
+
+
+class _T(NamedTuple):
+    """A Taylor model: [c], [a] (n, K), Q, a range over the ball, a refusal flag."""
+
+    clo: np.ndarray
+    chi: np.ndarray
+    alo: np.ndarray
+    ahi: np.ndarray
+    Q: np.ndarray
+    rlo: np.ndarray
+    rhi: np.ndarray
+    bad: np.ndarray
+
+
+class TaylorEnclosure(NamedTuple):
+    """Per output row i and column k: h_i(0, w) in [c_lo, c_hi], h_i(z, w) - h_i(0, w) =
+    a^T z + q with a in [a_lo, a_hi] (m, n, K), |q| <= Q ||z||^2 (m, K); ``ok`` (K,) False
+    where the model was refused."""
+
+    c_lo: np.ndarray
+    c_hi: np.ndarray
+    a_lo: np.ndarray
+    a_hi: np.ndarray
+    Q: np.ndarray
+    ok: np.ndarray
+
+
+_PIECEWISE_CONSTANT = frozenset(
+    getattr(ca, f"OP_{n}") for n in ("SIGN", "FLOOR", "CEIL", "LT", "LE", "EQ", "NE", "NOT",
+                                     "AND", "OR"))
+
+
+def _taylor_range(clo, chi, nrm, Q, s, rlo, rhi):
+    """X: the model's range over the ball (c +- (||a|| s + Q s^2)) intersected with the
+    interval range."""
+    r = _grow(nrm * s + Q * s * s)
+    lo, hi = iv._dn(clo - r), iv._up(chi + r)
+    return np.maximum(lo, rlo), np.minimum(hi, rhi)
+
+
+def _inv_mag(lo, hi):
+    """sup |1 / x| over [lo, hi] (inf where it holds 0)."""
+    il, ih = iv._inv(lo, hi)
+    return _mag(il, ih)
+
+
+def _smooth(op, clo, chi, Xlo, Xhi):
+    """(f'([c]) as an interval, sup |f''(X)|, where X is in the domain) of a smooth unary
+    op, or None when op has no rule here."""
+    with np.errstate(all="ignore"):
+        if op == ca.OP_SIN:
+            fp = iv._sin_cos(np.cos, 0.0, clo, chi)
+            return fp, _mag(*iv._sin_cos(np.sin, 0.5 * np.pi, Xlo, Xhi)), np.isfinite(Xlo)
+        if op == ca.OP_COS:
+            sl, sh = iv._sin_cos(np.sin, 0.5 * np.pi, clo, chi)
+            return (-sh, -sl), _mag(*iv._sin_cos(np.cos, 0.0, Xlo, Xhi)), np.isfinite(Xlo)
+        if op == ca.OP_EXP:
+            ex = iv._UNARY[ca.OP_EXP]
+            return ex(clo, chi), ex(Xlo, Xhi)[1], np.isfinite(Xhi)
+        if op == ca.OP_SQ:
+            return iv._twice(clo, chi), np.full_like(clo, 2.0), np.isfinite(Xlo)
+        if op == ca.OP_INV:
+            il, ih = iv._inv(clo, chi)
+            sl, sh = iv._sq(il, ih)
+            m = _inv_mag(Xlo, Xhi)
+            return (-sh, -sl), _grow(2.0 * m * m * m), iv._excl0(Xlo, Xhi)
+        if op == ca.OP_SQRT:
+            ok = Xlo > 0
+            rl, rh = iv._sqrt(np.maximum(clo, 0.0), chi)
+            il, ih = iv._inv(rl, rh)
+            m = _inv_mag(*iv._sqrt(np.where(ok, Xlo, 1.0), np.where(ok, Xlo, 1.0)))
+            return (iv._dn(0.5 * il), iv._up(0.5 * ih)), _grow(0.25 * m * m * m), ok
+        if op == ca.OP_LOG:
+            ok = Xlo > 0
+            m = _inv_mag(np.where(ok, Xlo, 1.0), np.where(ok, Xhi, 1.0))
+            return iv._inv(clo, chi), _grow(m * m), ok
+        if op == ca.OP_TAN:
+            tl, th = iv._tan(clo, chi)
+            sl, sh = iv._sq(tl, th)
+            fp = (iv._dn(1.0 + sl), iv._up(1.0 + sh))
+            m = _mag(*iv._tan(Xlo, Xhi))
+            return fp, _grow(2.0 * m * (1.0 + m * m)), np.isfinite(m)
+    return None
+
+
+class BallTaylor:
+    """Ball Taylor model of a Function of one dense input vector x, whose entries ``z``
+    (a slice) are the ball's coordinates; see the module docstring. Sign products are
+    rewritten first (:func:`rewrite_sign_products`)."""
+
+    def __init__(self, F: ca.Function, z: slice):
+        F = rewrite_sign_products(iv._as_sx_function(F))
+        if F.n_in() != 1 or F.n_out() != 1:
+            raise ValueError("taylor: expected a Function of one input and one output")
+        self.function = F
+        self.n_x = F.nnz_in(0)
+        self.z = range(*z.indices(self.n_x))
+        self.n_z = len(self.z)
+        self.m = F.nnz_out(0)
+        prog = []
+        for k in range(F.n_instructions()):
+            op = F.instruction_id(k)
+            prog.append((op, list(F.instruction_input(k)), list(F.instruction_output(k)),
+                         float(F.instruction_constant(k)) if op == ca.OP_CONST else 0.0))
+        self._prog = prog
+
+    # -- operations
+    def _plain_unary(self, op, x: _P) -> _P:
+        lo, hi = iv._UNARY[op](x.lo, x.hi)
+        post = iv._POST.get(op, iv._FLAG1)
+        lo, hi, f = post(lo, hi, x.lo, x.hi, x.bad)
+        return _P(lo, hi, f | x.bad)
+
+    def _plain_binary(self, op, x: _P, y: _P) -> _P:
+        lo, hi = iv._BINARY[op](x.lo, x.hi, y.lo, y.hi)
+        post = iv._POST.get(op, iv._FLAG2)
+        lo, hi, f = post(lo, hi, x.lo, x.hi, x.bad, y.lo, y.hi, y.bad)
+        return _P(lo, hi, f | x.bad | y.bad)
+
+    def _lift(self, x: _P) -> _T:
+        K = x.lo.shape[0]
+        zero = np.zeros((self.n_z, K))
+        return _T(x.lo, x.hi, zero, zero, np.zeros(K), x.lo, x.hi, x.bad)
+
+    def _refused(self, K) -> _P:
+        return _P(np.full(K, -_INF), np.full(K, _INF), np.ones(K, bool))
+
+    def _add(self, x, y, sign, s):
+        if isinstance(x, _P) and isinstance(y, _P):
+            return self._plain_binary(ca.OP_ADD if sign > 0 else ca.OP_SUB, x, y)
+        xt = x if isinstance(x, _T) else self._lift(x)
+        yt = y if isinstance(y, _T) else self._lift(y)
+        c = iv._add(xt.clo, xt.chi, yt.clo, yt.chi, sign)
+        if isinstance(y, _P):
+            a = (xt.alo, xt.ahi)
+        elif isinstance(x, _P):
+            a = (yt.alo, yt.ahi) if sign > 0 else (-yt.ahi, -yt.alo)
+        else:
+            a = iv._add(xt.alo, xt.ahi, yt.alo, yt.ahi, sign)
+        r = iv._add(xt.rlo, xt.rhi, yt.rlo, yt.rhi, sign)
+        return _T(*c, *a, _grow(xt.Q + yt.Q), *r, xt.bad | yt.bad)
+
+    def _mul(self, x, y, s):
+        if isinstance(x, _P) and isinstance(y, _P):
+            return self._plain_binary(ca.OP_MUL, x, y)
+        if isinstance(x, _P):
+            x, y = y, x
+        if isinstance(y, _P):  # x a model, y plain
+            c = iv._mul(x.clo, x.chi, y.lo, y.hi)
+            a = iv._mul(x.alo, x.ahi, y.lo[None], y.hi[None])
+            r = iv._mul(x.rlo, x.rhi, y.lo, y.hi)
+            return _T(*c, *a, _grow(x.Q * _mag(y.lo, y.hi)), *r, x.bad | y.bad)
+        c = iv._mul(x.clo, x.chi, y.clo, y.chi)
+        a = iv._add(*iv._mul(x.alo, x.ahi, y.clo[None], y.chi[None]),
+                    *iv._mul(y.alo, y.ahi, x.clo[None], x.chi[None]))
+        nx, ny = _norm_mag(x.alo, x.ahi), _norm_mag(y.alo, y.ahi)
+        cx, cy = _mag(x.clo, x.chi), _mag(y.clo, y.chi)
+        Q = _grow(nx * ny + s * (nx * y.Q + x.Q * ny) + cx * y.Q + cy * x.Q
+                  + s * s * x.Q * y.Q)
+        r = iv._mul(x.rlo, x.rhi, y.rlo, y.rhi)
+        return _T(*c, *a, Q, *r, x.bad | y.bad)
+
+    def _unary(self, op, x, s):
+        if isinstance(x, _P):
+            return self._plain_unary(op, x)
+        if op == ca.OP_NEG:
+            return _T(-x.chi, -x.clo, -x.ahi, -x.alo, x.Q, -x.rhi, -x.rlo, x.bad)
+        if op == ca.OP_TWICE:
+            return _T(*iv._twice(x.clo, x.chi), *iv._twice(x.alo, x.ahi), _grow(2.0 * x.Q),
+                      *iv._twice(x.rlo, x.rhi), x.bad)
+        nrm = _norm_mag(x.alo, x.ahi)
+        Xlo, Xhi = _taylor_range(x.clo, x.chi, nrm, x.Q, s, x.rlo, x.rhi)
+        # c(w) = x(0, w) lies in X too (0 is in the ball)
+        clo, chi = np.maximum(x.clo, Xlo), np.minimum(x.chi, Xhi)
+        if op == ca.OP_FABS:
+            pos, neg = Xlo >= 0, Xhi <= 0
+            m = _mag(x.alo, x.ahi)
+            alo = np.where(pos, x.alo, np.where(neg, -x.ahi, -m))
+            ahi = np.where(pos, x.ahi, np.where(neg, -x.alo, m))
+            return _T(*iv._abs(clo, chi), alo, ahi, x.Q, *iv._abs(Xlo, Xhi), x.bad)
+        if op in _PIECEWISE_CONSTANT:
+            lo, hi = iv._UNARY[op](Xlo, Xhi)
+            return _P(lo, hi, x.bad | (lo != hi) | ~np.isfinite(lo))
+        sm = _smooth(op, clo, chi, Xlo, Xhi)
+        if sm is None:
+            return self._refused(x.Q.shape[0])
+        (fl, fh), M2, dom = sm
+        a = iv._mul(x.alo, x.ahi, fl[None], fh[None])
+        t = nrm + x.Q * s
+        Q = _grow(_mag(fl, fh) * x.Q + 0.5 * M2 * t * t)
+        c = iv._UNARY[op](clo, chi)
+        r = iv._UNARY[op](Xlo, Xhi)
+        bad = x.bad | ~dom | ~np.isfinite(Q) | ~np.isfinite(c[0]) | ~np.isfinite(c[1])
+        return _T(*c, *a, Q, *r, bad)
+
+    def _binary(self, op, x, y, s):
+        if op == ca.OP_ADD:
+            return self._add(x, y, 1.0, s)
+        if op == ca.OP_SUB:
+            return self._add(x, y, -1.0, s)
+        if op == ca.OP_MUL:
+            return self._mul(x, y, s)
+        if isinstance(x, _P) and isinstance(y, _P):
+            return self._plain_binary(op, x, y)
+        if op == ca.OP_DIV:
+            return self._mul(x, self._unary(ca.OP_INV, y, s), s)
+        if op in _PIECEWISE_CONSTANT:
+            xr = x if isinstance(x, _P) else _P(*_taylor_range(
+                x.clo, x.chi, _norm_mag(x.alo, x.ahi), x.Q, s, x.rlo, x.rhi), x.bad)
+            yr = y if isinstance(y, _P) else _P(*_taylor_range(
+                y.clo, y.chi, _norm_mag(y.alo, y.ahi), y.Q, s, y.rlo, y.rhi), y.bad)
+            p = self._plain_binary(op, xr, yr)
+            return _P(p.lo, p.hi, p.bad | (p.lo != p.hi) | ~np.isfinite(p.lo))
+        return self._refused(s.shape[0])
+
+    def evaluate(self, lo, hi, s) -> TaylorEnclosure:
+        """The model on K columns: ``lo``, ``hi`` (n_x, K) the box of x (its z entries are
+        ignored: z ranges over the ball of radius ``s[k]``, (K,))."""
+        lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+        s = np.asarray(s, float)
+        K = s.shape[0]
+        zset = {j: i for i, j in enumerate(self.z)}
+        work: dict[int, _P | _T] = {}
+        out: list[_P | _T | None] = [None] * self.m
+        with np.errstate(all="ignore"):
+            for op, i_, o_, const in self._prog:
+                if op == ca.OP_OUTPUT:
+                    out[o_[1]] = work[i_[0]]
+                    continue
+                if op == ca.OP_INPUT:
+                    j = i_[1]
+                    if j in zset:
+                        alo = np.zeros((self.n_z, K))
+                        alo[zset[j]] = 1.0
+                        zero = np.zeros(K)
+                        v = _T(zero, zero, alo, alo, zero, -s, s, np.zeros(K, bool))
+                    else:
+                        v = _P(lo[j].copy(), hi[j].copy(), np.zeros(K, bool))
+                elif op == ca.OP_CONST:
+                    v = _P(np.full(K, const), np.full(K, const),
+                           np.full(K, not np.isfinite(const)))
+                elif op == ca.OP_ASSIGN:
+                    v = work[i_[0]]
+                elif op in iv._UNARY and not _is_binary(op):
+                    v = self._unary(op, work[i_[0]], s)
+                elif op in iv._BINARY:
+                    v = self._binary(op, work[i_[0]], work[i_[1]], s)
+                else:
+                    v = self._refused(K)
+                work[o_[0]] = v
+        m, n = self.m, self.n_z
+        c_lo, c_hi = np.zeros((m, K)), np.zeros((m, K))
+        a_lo, a_hi = np.zeros((m, n, K)), np.zeros((m, n, K))
+        Q = np.zeros((m, K))
+        ok = np.ones(K, bool)
+        for i, v in enumerate(out):
+            if v is None:
+                continue
+            if isinstance(v, _P):
+                c_lo[i], c_hi[i] = v.lo, v.hi
+            else:
+                c_lo[i], c_hi[i], a_lo[i], a_hi[i], Q[i] = v.clo, v.chi, v.alo, v.ahi, v.Q
+            ok &= ~v.bad
+        fin = (np.all(np.isfinite(a_lo), axis=(0, 1)) & np.all(np.isfinite(a_hi), axis=(0, 1))
+               & np.all(np.isfinite(Q), axis=0))
+        return TaylorEnclosure(c_lo, c_hi, a_lo, a_hi, Q, ok & fin)
+
+
+def ratio_bounds(enc: TaylorEnclosure, s, matrix_norm) -> np.ndarray:
+    """Per column, an upper bound of sup ||h(z)|| / ||z|| over 0 < ||z|| <= s[k], for an h
+    with h(0, w) = 0 for every w: then h(z, w) = A(z, w) z + q(z, w) with A in the interval
+    matrix [a] and |q_i| <= Q_i ||z||^2, so ||h|| / ||z|| <= ||A||_2 + ||z|| ||Q||_2 <=
+    sup ||[a]||_2 + s ||Q||_2 (``matrix_norm`` bounds the first, on (K, m, n) stacks). inf
+    where the model was refused or its [c] misses 0 (h(0) = 0 not confirmed)."""
+    s = np.asarray(s, float)
+    zero_in = np.all((enc.c_lo <= 0) & (enc.c_hi >= 0), axis=0)
+    ok = enc.ok & zero_in
+    alo = np.where(ok[None, None], enc.a_lo, 0.0).transpose(2, 0, 1)
+    ahi = np.where(ok[None, None], enc.a_hi, 0.0).transpose(2, 0, 1)
+    an = np.asarray(matrix_norm(alo, ahi), float)
+    qn = _grow(np.sqrt(np.sum(np.where(ok[None], enc.Q, 0.0) ** 2, axis=0)))
+    b = an + _grow(s * qn)
+    return np.where(ok, _grow(b), _INF)
