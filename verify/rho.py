@@ -410,9 +410,8 @@ def _h_ratio_bounds(b, z, h, s_grid, all_time: bool = False
         radii2 = np.unique(np.concatenate([s_grid, smax * np.arange(
             1, RADIAL_STEPS_SECOND + 1) / RADIAL_STEPS_SECOND]))
         second = _second_order(b, z, Jh, radii2, all_time)
-    taylor = _taylor_bounds(b, z, h, s_grid, all_time)
-    out: list[float | None] = []
-    for j_s, s in enumerate(s_grid):
+    bests: list[np.ndarray | None] = []
+    for s in s_grid:
         w1, _, n = _radial_weights(radii, float(s))
         if any(v is None for v in L1[:n]):
             first = None
@@ -425,6 +424,10 @@ def _h_ratio_bounds(b, z, h, s_grid, all_time: bool = False
             if all(v is not None for v in lam2[:n2]):
                 so = _up(a0 + _up(float(s) * np.einsum("j,jp->p", w2, np.array(lam2[:n2]))))
                 best = so if best is None else np.minimum(best, so)
+        bests.append(best)
+    taylor = _taylor_bounds(b, z, h, s_grid, all_time, existing=bests)
+    out: list[float | None] = []
+    for j_s, best in enumerate(bests):
         if taylor is not None:  # inf on the pieces where the model was refused
             tb = taylor[j_s]
             best = tb if best is None else np.minimum(best, tb)
@@ -448,14 +451,19 @@ def _h_ratio_bounds(b, z, h, s_grid, all_time: bool = False
     return out, how
 
 
-def _taylor_bounds(b, z, h, s_grid, all_time: bool = False,
-                   pieces: int = TIME_PIECES) -> list[np.ndarray] | None:
+def _taylor_bounds(b, z, h, s_grid, all_time: bool = False, pieces: int = TIME_PIECES,
+                   existing: list[np.ndarray | None] | None = None
+                   ) -> list[np.ndarray] | None:
     """Per s of the grid, per time piece, a bound of sup ||h(z)|| / ||z|| over the ball of
     radius s by the ball Taylor model of h (:mod:`.taylor`, :func:`.taylor.ratio_bounds`):
     inf on the pieces where the model was refused; None when it does not apply at all (an
     operation without a rule, or ``all_time`` and h does not lift). The pieces are those of
     :func:`_piecewise_matrix_norms` (the first coordinate of the time block, or of the
-    lifted angles with ``all_time``)."""
+    lifted angles with ``all_time``). Both models are evaluated: the first-order one
+    (:class:`.taylor.BallTaylor`) at every radius, the second-order one
+    (:class:`.taylor.SecondOrderTaylor`, costlier) radius by radius upwards until it no
+    longer beats ``existing`` (the other bounds, per radius and piece, None where there are
+    none) at the next radius on any piece (a shortcut only: every value kept is a bound)."""
     from auvsym.verify import taylor as tm
 
     F = b.fn("h_taylor", [z], h)
@@ -491,7 +499,20 @@ def _taylor_bounds(b, z, h, s_grid, all_time: bool = False,
     radii = np.repeat(np.asarray(s_grid, float) * (1 + 1e-12), pieces)
     enc = model.evaluate(np.tile(L, k), np.tile(H, k), radii)
     bound = tm.ratio_bounds(enc, radii, _interval_matrix_norm)
-    return [bound[i * pieces:(i + 1) * pieces] for i in range(k)]
+    out = [bound[i * pieces:(i + 1) * pieces] for i in range(k)]
+    # the second-order model, one radius at a time (its B is n x n per column)
+    second = tm.SecondOrderTaylor(G, slice(n_w, n_w + 18))
+    for i in np.argsort(s_grid):
+        r_i = radii[i * pieces:(i + 1) * pieces]
+        enc2 = second.evaluate(L, H, r_i)
+        b2 = tm.second_order_ratio_bounds(enc2, r_i, _interval_matrix_norm)
+        out[i] = np.minimum(out[i], b2)
+        up = [j for j in range(k) if s_grid[j] > s_grid[i]]
+        if existing is not None and up:
+            nxt = existing[min(up, key=lambda j: s_grid[j])]
+            if nxt is not None and not np.any(b2 < nxt):
+                break
+    return out
 
 
 #: Radii at which the ball is also covered by the 18 boxes of :func:`_cover_norms`.

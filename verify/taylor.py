@@ -53,7 +53,8 @@ import casadi as ca
 import numpy as np
 from auvsym.verify import interval as iv
 
-__all__ = ["rewrite_sign_products", "BallTaylor", "TaylorEnclosure", "ratio_bounds"]
+__all__ = ["rewrite_sign_products", "BallTaylor", "TaylorEnclosure", "ratio_bounds",
+           "SecondOrderTaylor", "SecondOrderEnclosure", "second_order_ratio_bounds"]
 
 _INF = np.inf
 #: Relative slack for a float expression of nonnegative terms (sums, products, one sqrt) of
@@ -85,9 +86,15 @@ def _root(reg, w, negs):
     return negs.get(reg, (w[reg], 1.0))
 
 
+#: Depth to which two SX nodes are compared structurally (the same expression built twice is
+#: the same real function) when a product is matched with the argument of a sign.
+_EQUAL_DEPTH = 4
+
+
 def rewrite_sign_products(F: ca.Function) -> ca.Function:
     """F with every product sign(u) * w1 * ... * wk * u (a chain of multiplications, in any
-    order, through negations, that holds sign(u) and u itself, also as -u) rebuilt as
+    order, through negations and doublings, that holds sign(u) and u itself, also as -u)
+    rebuilt as
     +-w1 * ... * wk * |u|. The same real function everywhere (sign(u) u = |u|, sign(-u) =
     -sign(u)); the other nodes are rebuilt unchanged (CasADi may fold trivial operations)."""
     F = iv._as_sx_function(F)
@@ -120,18 +127,22 @@ def rewrite_sign_products(F: ca.Function) -> ca.Function:
                 if x in rec and y not in rec:
                     u, pol, rest = rec[x]
                     base, py = _root(y, w, negs)
-                    if ca.is_equal(base, u, 0):
+                    if ca.is_equal(base, u, _EQUAL_DEPTH):
                         val = (pol * py) * (rest * ca.fabs(u))
                     else:
                         new_rec = (u, pol, rest * w[y])
                     break
             if val is None:
                 val = w[a] * w[b]
-        elif op in (ca.OP_NEG, ca.OP_SIGN):
+        elif op in (ca.OP_NEG, ca.OP_SIGN, ca.OP_TWICE):
             a = i_[0]
             val = ca.SX.unary(op, w[a])
             base, pol = _root(a, w, negs)
-            if op == ca.OP_NEG:
+            if op == ca.OP_TWICE:
+                if a in rec:
+                    u, p, rest = rec[a]
+                    new_rec = (u, p, 2.0 * rest)
+            elif op == ca.OP_NEG:
                 new_neg = (base, -pol)
                 if a in rec:
                     u, p, rest = rec[a]
@@ -388,41 +399,17 @@ class BallTaylor:
             return _P(p.lo, p.hi, p.bad | (p.lo != p.hi) | ~np.isfinite(p.lo))
         return self._refused(s.shape[0])
 
+    def _input_z(self, i, s):
+        K = s.shape[0]
+        a = np.zeros((self.n_z, K))
+        a[i] = 1.0
+        zero = np.zeros(K)
+        return _T(zero, zero, a, a, zero, -s, s, np.zeros(K, bool))
+
     def evaluate(self, lo, hi, s) -> TaylorEnclosure:
         """The model on K columns: ``lo``, ``hi`` (n_x, K) the box of x (its z entries are
         ignored: z ranges over the ball of radius ``s[k]``, (K,))."""
-        lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-        s = np.asarray(s, float)
-        K = s.shape[0]
-        zset = {j: i for i, j in enumerate(self.z)}
-        work: dict[int, _P | _T] = {}
-        out: list[_P | _T | None] = [None] * self.m
-        with np.errstate(all="ignore"):
-            for op, i_, o_, const in self._prog:
-                if op == ca.OP_OUTPUT:
-                    out[o_[1]] = work[i_[0]]
-                    continue
-                if op == ca.OP_INPUT:
-                    j = i_[1]
-                    if j in zset:
-                        alo = np.zeros((self.n_z, K))
-                        alo[zset[j]] = 1.0
-                        zero = np.zeros(K)
-                        v = _T(zero, zero, alo, alo, zero, -s, s, np.zeros(K, bool))
-                    else:
-                        v = _P(lo[j].copy(), hi[j].copy(), np.zeros(K, bool))
-                elif op == ca.OP_CONST:
-                    v = _P(np.full(K, const), np.full(K, const),
-                           np.full(K, not np.isfinite(const)))
-                elif op == ca.OP_ASSIGN:
-                    v = work[i_[0]]
-                elif op in iv._UNARY and not _is_binary(op):
-                    v = self._unary(op, work[i_[0]], s)
-                elif op in iv._BINARY:
-                    v = self._binary(op, work[i_[0]], work[i_[1]], s)
-                else:
-                    v = self._refused(K)
-                work[o_[0]] = v
+        out, K = self._run(lo, hi, s)
         m, n = self.m, self.n_z
         c_lo, c_hi = np.zeros((m, K)), np.zeros((m, K))
         a_lo, a_hi = np.zeros((m, n, K)), np.zeros((m, n, K))
@@ -440,6 +427,38 @@ class BallTaylor:
                & np.all(np.isfinite(Q), axis=0))
         return TaylorEnclosure(c_lo, c_hi, a_lo, a_hi, Q, ok & fin)
 
+    def _run(self, lo, hi, s):
+        lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+        s = np.asarray(s, float)
+        K = s.shape[0]
+        zset = {j: i for i, j in enumerate(self.z)}
+        work: dict[int, _P | _T] = {}
+        out: list[_P | _T | None] = [None] * self.m
+        with np.errstate(all="ignore"):
+            for op, i_, o_, const in self._prog:
+                if op == ca.OP_OUTPUT:
+                    out[o_[1]] = work[i_[0]]
+                    continue
+                if op == ca.OP_INPUT:
+                    j = i_[1]
+                    if j in zset:
+                        v = self._input_z(zset[j], s)
+                    else:
+                        v = _P(lo[j].copy(), hi[j].copy(), np.zeros(K, bool))
+                elif op == ca.OP_CONST:
+                    v = _P(np.full(K, const), np.full(K, const),
+                           np.full(K, not np.isfinite(const)))
+                elif op == ca.OP_ASSIGN:
+                    v = work[i_[0]]
+                elif op in iv._UNARY and not _is_binary(op):
+                    v = self._unary(op, work[i_[0]], s)
+                elif op in iv._BINARY:
+                    v = self._binary(op, work[i_[0]], work[i_[1]], s)
+                else:
+                    v = self._refused(K)
+                work[o_[0]] = v
+        return out, K
+
 
 def ratio_bounds(enc: TaylorEnclosure, s, matrix_norm) -> np.ndarray:
     """Per column, an upper bound of sup ||h(z)|| / ||z|| over 0 < ||z|| <= s[k], for an h
@@ -456,3 +475,298 @@ def ratio_bounds(enc: TaylorEnclosure, s, matrix_norm) -> np.ndarray:
     qn = _grow(np.sqrt(np.sum(np.where(ok[None], enc.Q, 0.0) ** 2, axis=0)))
     b = an + _grow(s * qn)
     return np.where(ok, _grow(b), _INF)
+
+
+# ---------------------------------------------------------------- second order
+class _S(NamedTuple):
+    """A second-order model: [c], [a] (n, K), [B] (n, n, K), R, a range, a refusal flag."""
+
+    clo: np.ndarray
+    chi: np.ndarray
+    alo: np.ndarray
+    ahi: np.ndarray
+    Blo: np.ndarray
+    Bhi: np.ndarray
+    R: np.ndarray
+    rlo: np.ndarray
+    rhi: np.ndarray
+    bad: np.ndarray
+
+
+class SecondOrderEnclosure(NamedTuple):
+    """Per output row i and column k: h_i(z, w) - h_i(0, w) = a^T z + z^T B z + r with a in
+    [a_lo, a_hi] (m, n, K), B in [B_lo, B_hi] (m, n, n, K), |r| <= R ||z||^3 (m, K);
+    h_i(0, w) in [c_lo, c_hi]; ``ok`` (K,) False where the model was refused."""
+
+    c_lo: np.ndarray
+    c_hi: np.ndarray
+    a_lo: np.ndarray
+    a_hi: np.ndarray
+    B_lo: np.ndarray
+    B_hi: np.ndarray
+    R: np.ndarray
+    ok: np.ndarray
+
+
+def _frob_mag(Blo, Bhi):
+    """Upper bound of sup |z^T B z| / ||z||^2 over the interval matrix (axes 0, 1): with S the
+    symmetrised magnitudes (|B| + |B|^T) / 2 (|z^T B z| <= |z|^T S |z|), the smaller of its
+    Frobenius norm and sqrt(||S||_1 ||S||_inf) = its largest row sum (both bound ||S||_2),
+    scaled against underflow."""
+    m = _mag(Blo, Bhi)
+    m = 0.5 * (m + m.transpose(1, 0, *range(2, m.ndim)))
+    top = np.max(m, axis=(0, 1))
+    safe = np.where(top > 0, top, 1.0)
+    u = m / safe
+    fro = np.sqrt(np.sum(u * u, axis=(0, 1)))
+    row = np.max(np.sum(u, axis=1), axis=0)
+    return np.where(top > 0, _grow(top * np.minimum(fro, row)), 0.0)
+
+
+def _smooth2(op, clo, chi, Xlo, Xhi):
+    """(f'([c]), f''([c]) as intervals, sup |f'''(X)|, where X is in the domain) of a smooth
+    unary op, or None when op has no rule here."""
+    sin = lambda lo, hi: iv._sin_cos(np.sin, 0.5 * np.pi, lo, hi)  # noqa: E731
+    cos = lambda lo, hi: iv._sin_cos(np.cos, 0.0, lo, hi)  # noqa: E731
+    neg = lambda p: (-p[1], -p[0])  # noqa: E731
+    with np.errstate(all="ignore"):
+        fin = np.isfinite(Xlo) & np.isfinite(Xhi)
+        if op == ca.OP_SIN:
+            return cos(clo, chi), neg(sin(clo, chi)), _mag(*cos(Xlo, Xhi)), fin
+        if op == ca.OP_COS:
+            return neg(sin(clo, chi)), neg(cos(clo, chi)), _mag(*sin(Xlo, Xhi)), fin
+        if op == ca.OP_EXP:
+            ex = iv._UNARY[ca.OP_EXP](clo, chi)
+            return ex, ex, iv._UNARY[ca.OP_EXP](Xlo, Xhi)[1], fin
+        if op == ca.OP_SQ:
+            two = np.full_like(clo, 2.0)
+            return iv._twice(clo, chi), (two, two), np.zeros_like(clo), fin
+        if op == ca.OP_INV:
+            il, ih = iv._inv(clo, chi)
+            sl, sh = iv._sq(il, ih)
+            cl, ch = iv._mul(sl, sh, il, ih)
+            m = _inv_mag(Xlo, Xhi)
+            return (-sh, -sl), iv._twice(cl, ch), _grow(6.0 * m ** 4), iv._excl0(Xlo, Xhi)
+        if op == ca.OP_SQRT:
+            ok = Xlo > 0
+            rl, rh = iv._sqrt(np.maximum(clo, 0.0), chi)
+            il, ih = iv._inv(rl, rh)  # c^(-1/2)
+            cl, ch = iv._mul(*iv._sq(il, ih), il, ih)  # c^(-3/2)
+            m = _inv_mag(*iv._sqrt(np.where(ok, Xlo, 1.0), np.where(ok, Xlo, 1.0)))
+            return ((iv._dn(0.5 * il), iv._up(0.5 * ih)), (iv._dn(-0.25 * ch), iv._up(-0.25 * cl)),
+                    _grow(0.375 * m ** 5), ok)
+        if op == ca.OP_LOG:
+            ok = Xlo > 0
+            il, ih = iv._inv(clo, chi)
+            sl, sh = iv._sq(il, ih)
+            m = _inv_mag(np.where(ok, Xlo, 1.0), np.where(ok, Xhi, 1.0))
+            return (il, ih), (-sh, -sl), _grow(2.0 * m ** 3), ok
+        if op == ca.OP_TAN:
+            tl, th = iv._tan(clo, chi)
+            sl, sh = iv._sq(tl, th)
+            p1 = (iv._dn(1.0 + sl), iv._up(1.0 + sh))
+            p2 = iv._twice(*iv._mul(tl, th, *p1))
+            m = _mag(*iv._tan(Xlo, Xhi))
+            return p1, p2, _grow(2.0 * (1.0 + m * m) * (1.0 + 3.0 * m * m)), np.isfinite(m)
+    return None
+
+
+class SecondOrderTaylor(BallTaylor):
+    """Second-order ball Taylor model: every node as c + a^T z + z^T B z + r, |r| <= R ||z||^3
+    (B an interval matrix, z-dependent members allowed: B(z, w) in [B]), with E2 = ||B|| + R s
+    bounding (v - c - a^T z) / ||z||^2 and D1 = ||a|| + E2 s bounding (v - c) / ||z||
+    (||B|| the Frobenius norm of its magnitudes). Rules:
+
+    - mul: x y = cx cy + (cx ay + cy ax)^T z + z^T (cx By + cy Bx + ax ay^T) z + r, |r| <=
+      [|cx| Ry + |cy| Rx + ||ax|| E2y + E2x ||ay|| + s E2x E2y] ||z||^3;
+    - smooth unary f, d = v - c: f(c) + f'(c) d + f''(c) d^2 / 2 + f'''(xi) d^3 / 6, d^2 =
+      (a^T z)^2 + e (2 a^T z + e) with |e| <= E2 ||z||^2: a' = f'([c]) a, B' = f'([c]) B +
+      f''([c]) a a^T / 2, R' = |f'([c])| R + |f''([c])| (2 ||a|| E2 + s E2^2) / 2 + sup
+      |f'''(X)| D1^3 / 6;
+    - fabs: |x| = |c| + sigma d, sigma in [-1, 1] (+-1 where X is one-sided): a' = sigma a,
+      B' = sigma B, R' = R;
+    - the rest as in :class:`BallTaylor`."""
+
+    def _lift(self, x: _P) -> _S:
+        K = x.lo.shape[0]
+        n = self.n_z
+        za, zB = np.zeros((n, K)), np.zeros((n, n, K))
+        return _S(x.lo, x.hi, za, za, zB, zB, np.zeros(K), x.lo, x.hi, x.bad)
+
+    def _input_z(self, i, s):
+        K = s.shape[0]
+        n = self.n_z
+        a = np.zeros((n, K))
+        a[i] = 1.0
+        zero = np.zeros(K)
+        zB = np.zeros((n, n, K))
+        return _S(zero, zero, a, a, zB, zB, zero, -s, s, np.zeros(K, bool))
+
+    @staticmethod
+    def _e2(x: _S, s):
+        return _grow(_frob_mag(x.Blo, x.Bhi) + x.R * s)
+
+    def _range(self, x: _S, s):
+        nrm = _norm_mag(x.alo, x.ahi)
+        e2 = self._e2(x, s)
+        d1 = _grow(nrm + e2 * s)
+        r = _grow(d1 * s)
+        lo, hi = iv._dn(x.clo - r), iv._up(x.chi + r)
+        return np.maximum(lo, x.rlo), np.minimum(hi, x.rhi), nrm, e2, d1
+
+    def _add(self, x, y, sign, s):
+        if isinstance(x, _P) and isinstance(y, _P):
+            return self._plain_binary(ca.OP_ADD if sign > 0 else ca.OP_SUB, x, y)
+        xt = x if isinstance(x, _S) else self._lift(x)
+        yt = y if isinstance(y, _S) else self._lift(y)
+        c = iv._add(xt.clo, xt.chi, yt.clo, yt.chi, sign)
+        if isinstance(y, _P):
+            a, B = (xt.alo, xt.ahi), (xt.Blo, xt.Bhi)
+        elif isinstance(x, _P):
+            a, B = (((yt.alo, yt.ahi), (yt.Blo, yt.Bhi)) if sign > 0 else
+                    ((-yt.ahi, -yt.alo), (-yt.Bhi, -yt.Blo)))
+        else:
+            a = iv._add(xt.alo, xt.ahi, yt.alo, yt.ahi, sign)
+            B = iv._add(xt.Blo, xt.Bhi, yt.Blo, yt.Bhi, sign)
+        r = iv._add(xt.rlo, xt.rhi, yt.rlo, yt.rhi, sign)
+        return _S(*c, *a, *B, _grow(xt.R + yt.R), *r, xt.bad | yt.bad)
+
+    def _mul(self, x, y, s):
+        if isinstance(x, _P) and isinstance(y, _P):
+            return self._plain_binary(ca.OP_MUL, x, y)
+        if isinstance(x, _P):
+            x, y = y, x
+        if isinstance(y, _P):
+            c = iv._mul(x.clo, x.chi, y.lo, y.hi)
+            a = iv._mul(x.alo, x.ahi, y.lo[None], y.hi[None])
+            B = iv._mul(x.Blo, x.Bhi, y.lo[None, None], y.hi[None, None])
+            r = iv._mul(x.rlo, x.rhi, y.lo, y.hi)
+            return _S(*c, *a, *B, _grow(x.R * _mag(y.lo, y.hi)), *r, x.bad | y.bad)
+        c = iv._mul(x.clo, x.chi, y.clo, y.chi)
+        a = iv._add(*iv._mul(x.alo, x.ahi, y.clo[None], y.chi[None]),
+                    *iv._mul(y.alo, y.ahi, x.clo[None], x.chi[None]))
+        B = iv._add(*iv._mul(x.Blo, x.Bhi, y.clo[None, None], y.chi[None, None]),
+                    *iv._mul(y.Blo, y.Bhi, x.clo[None, None], x.chi[None, None]))
+        B = iv._add(*B, *iv._mul(x.alo[:, None], x.ahi[:, None], y.alo[None], y.ahi[None]))
+        nx, ny = _norm_mag(x.alo, x.ahi), _norm_mag(y.alo, y.ahi)
+        ex, ey = self._e2(x, s), self._e2(y, s)
+        cx, cy = _mag(x.clo, x.chi), _mag(y.clo, y.chi)
+        R = _grow(cx * y.R + cy * x.R + nx * ey + ex * ny + s * ex * ey)
+        r = iv._mul(x.rlo, x.rhi, y.rlo, y.rhi)
+        return _S(*c, *a, *B, R, *r, x.bad | y.bad)
+
+    def _unary(self, op, x, s):
+        if isinstance(x, _P):
+            return self._plain_unary(op, x)
+        if op == ca.OP_NEG:
+            return _S(-x.chi, -x.clo, -x.ahi, -x.alo, -x.Bhi, -x.Blo, x.R, -x.rhi, -x.rlo,
+                      x.bad)
+        if op == ca.OP_TWICE:
+            return _S(*iv._twice(x.clo, x.chi), *iv._twice(x.alo, x.ahi),
+                      *iv._twice(x.Blo, x.Bhi), _grow(2.0 * x.R), *iv._twice(x.rlo, x.rhi),
+                      x.bad)
+        Xlo, Xhi, nrm, e2, d1 = self._range(x, s)
+        clo, chi = np.maximum(x.clo, Xlo), np.minimum(x.chi, Xhi)
+        if op == ca.OP_FABS:
+            pos, neg = Xlo >= 0, Xhi <= 0
+
+            def sigma(lo, hi):
+                m = _mag(lo, hi)
+                return (np.where(pos, lo, np.where(neg, -hi, -m)),
+                        np.where(pos, hi, np.where(neg, -lo, m)))
+
+            return _S(*iv._abs(clo, chi), *sigma(x.alo, x.ahi), *sigma(x.Blo, x.Bhi), x.R,
+                      *iv._abs(Xlo, Xhi), x.bad)
+        if op in _PIECEWISE_CONSTANT:
+            lo, hi = iv._UNARY[op](Xlo, Xhi)
+            return _P(lo, hi, x.bad | (lo != hi) | ~np.isfinite(lo))
+        sm = _smooth2(op, clo, chi, Xlo, Xhi)
+        if sm is None:
+            return self._refused(s.shape[0])
+        (f1l, f1h), (f2l, f2h), M3, dom = sm
+        a = iv._mul(x.alo, x.ahi, f1l[None], f1h[None])
+        B = iv._mul(x.Blo, x.Bhi, f1l[None, None], f1h[None, None])
+        hl, hh = 0.5 * f2l, 0.5 * f2h  # exact (no underflow at these magnitudes: rounded out)
+        hl, hh = iv._dn(hl), iv._up(hh)
+        aa = iv._mul(x.alo[:, None], x.ahi[:, None], x.alo[None], x.ahi[None])
+        B = iv._add(*B, *iv._mul(*aa, hl[None, None], hh[None, None]))
+        R = _grow(_mag(f1l, f1h) * x.R + 0.5 * _mag(f2l, f2h) * (2.0 * nrm * e2 + s * e2 * e2)
+                  + M3 * d1 * d1 * d1 / 6.0)
+        c = iv._UNARY[op](clo, chi)
+        r = iv._UNARY[op](Xlo, Xhi)
+        bad = x.bad | ~dom | ~np.isfinite(R) | ~np.isfinite(c[0]) | ~np.isfinite(c[1])
+        return _S(*c, *a, *B, R, *r, bad)
+
+    def _binary(self, op, x, y, s):
+        if op in (ca.OP_ADD, ca.OP_SUB, ca.OP_MUL) or (isinstance(x, _P) and isinstance(y, _P)):
+            return super()._binary(op, x, y, s)
+        if op == ca.OP_DIV:
+            return self._mul(x, self._unary(ca.OP_INV, y, s), s)
+        if op in _PIECEWISE_CONSTANT:
+            xr = x if isinstance(x, _P) else _P(*self._range(x, s)[:2], x.bad)
+            yr = y if isinstance(y, _P) else _P(*self._range(y, s)[:2], y.bad)
+            p = self._plain_binary(op, xr, yr)
+            return _P(p.lo, p.hi, p.bad | (p.lo != p.hi) | ~np.isfinite(p.lo))
+        return self._refused(s.shape[0])
+
+    def evaluate(self, lo, hi, s) -> SecondOrderEnclosure:  # type: ignore[override]
+        out, K = self._run(lo, hi, s)
+        m, n = self.m, self.n_z
+        c_lo, c_hi = np.zeros((m, K)), np.zeros((m, K))
+        a_lo, a_hi = np.zeros((m, n, K)), np.zeros((m, n, K))
+        B_lo, B_hi = np.zeros((m, n, n, K)), np.zeros((m, n, n, K))
+        R = np.zeros((m, K))
+        ok = np.ones(K, bool)
+        for i, v in enumerate(out):
+            if v is None:
+                continue
+            if isinstance(v, _P):
+                c_lo[i], c_hi[i] = v.lo, v.hi
+            else:
+                c_lo[i], c_hi[i], a_lo[i], a_hi[i] = v.clo, v.chi, v.alo, v.ahi
+                B_lo[i], B_hi[i], R[i] = v.Blo, v.Bhi, v.R
+            ok &= ~v.bad
+        fin = (np.all(np.isfinite(a_lo), axis=(0, 1)) & np.all(np.isfinite(a_hi), axis=(0, 1))
+               & np.all(np.isfinite(B_lo), axis=(0, 1, 2))
+               & np.all(np.isfinite(B_hi), axis=(0, 1, 2)) & np.all(np.isfinite(R), axis=0))
+        return SecondOrderEnclosure(c_lo, c_hi, a_lo, a_hi, B_lo, B_hi, R, ok & fin)
+
+
+def second_order_ratio_bounds(enc: SecondOrderEnclosure, s, matrix_norm) -> np.ndarray:
+    """Per column, an upper bound of sup ||h(z)|| / ||z|| over 0 < ||z|| <= s[k], for an h
+    with h(0, w) = 0 for every w: h = A z + (z^T B_i z)_i + r, so ||h|| / ||z|| <= ||[A]||_2
+    + s N_B + s^2 ||R||_2 with N_B bounding sup ||(z^T B_i z)_i|| over unit z: the smaller of
+    sqrt(sum_i ||[B_i]||_2^2) and ||[M]||_2 for the m x n^2 matrix M of rows vec(B_i)
+    ((z^T B_i z)_i = M (z (x) z), ||z (x) z|| = ||z||^2). inf where the model was refused or
+    [c] misses 0."""
+    s = np.asarray(s, float)
+    zero_in = np.all((enc.c_lo <= 0) & (enc.c_hi >= 0), axis=0)
+    ok = enc.ok & zero_in
+    m, n, K = enc.a_lo.shape
+    alo = np.where(ok[None, None], enc.a_lo, 0.0).transpose(2, 0, 1)
+    ahi = np.where(ok[None, None], enc.a_hi, 0.0).transpose(2, 0, 1)
+    an = np.asarray(matrix_norm(alo, ahi), float)
+    Blo = np.where(ok, enc.B_lo, 0.0)
+    Bhi = np.where(ok, enc.B_hi, 0.0)
+    rows = np.asarray(matrix_norm(Blo.transpose(3, 0, 1, 2), Bhi.transpose(3, 0, 1, 2)), float)
+    per_row = _grow(np.sqrt(np.sum(rows ** 2, axis=1)))
+    Mlo = Blo.reshape(m, n * n, K).transpose(2, 0, 1)
+    Mhi = Bhi.reshape(m, n * n, K).transpose(2, 0, 1)
+    nb = np.minimum(per_row, np.asarray(matrix_norm(Mlo, Mhi), float))
+    rn = _grow(np.sqrt(np.sum(np.where(ok[None], enc.R, 0.0) ** 2, axis=0)))
+    first = _grow(an + _grow(s * nb))
+    # jointly: for ||z|| = rho <= s, z = rho v, h / rho = A v + rho M w (w = v (x) v, ||v|| =
+    # ||w|| = 1) = [A / al, al rho M] [al v; w / al], so ||A v + rho M w|| <= ||[A / al,
+    # al s M]||_2 sqrt(al^2 + al^-2) for every al > 0 (||[A, rho M]|| grows with rho)
+    base = np.sqrt(np.maximum(an, 1e-300) / np.maximum(s * nb, 1e-300))
+    for f in (0.5, 0.8, 1.0, 1.25, 2.0):
+        al = base * f
+        Jlo = np.concatenate([alo / al[:, None, None], (al * s)[:, None, None] * Mlo], axis=2)
+        Jhi = np.concatenate([ahi / al[:, None, None], (al * s)[:, None, None] * Mhi], axis=2)
+        # the scalings of the ends are single roundings: widen by 2 eps relative
+        Jlo, Jhi = Jlo - np.abs(Jlo) * 4e-16, Jhi + np.abs(Jhi) * 4e-16
+        joint = _grow(np.asarray(matrix_norm(Jlo, Jhi), float)
+                      * np.sqrt(al * al + 1.0 / (al * al)))
+        first = np.where(np.isfinite(joint), np.minimum(first, joint), first)
+    b = _grow(first + _grow(s * s * rn))
+    return np.where(ok, b, _INF)
