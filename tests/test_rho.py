@@ -253,3 +253,58 @@ def test_structured_starts_lie_in_the_ball_and_reach_the_linearisation():
                                            axis=0)))
         # the seed at t = 0 points along the top singular vector of the closed form
         assert best >= a2 * (1 - 1e-2), (best, a2)
+
+
+def test_taylor_bound_of_h_on_bluerov_lies_above_fresh_random_ratios(monkeypatch):
+    """The ball Taylor bounds of sup ||h(z)|| / ||z|| (h = S_dot + e2, verify/taylor.py, the
+    first- and second-order models, per time piece) on the BlueROV2 station config, where h
+    holds |nu| nu and its sign(nu) terms: at or above ||h(z)|| / ||z|| at POINTS fresh random
+    points of each ball (t uniform over the horizon, inside the all-time bound's angles), and
+    also at points along the top right-singular vectors of dh/dz, where the ratio is largest;
+    not vacuous at the smallest radius (within 8x of the sampled sup) and below the
+    mean-value bound there (so it is the bound rho_curve certifies there)."""
+    from auvsym.verify import lift
+
+    from auvsym.control.rise_nn import gain_vector
+
+    problem = auvsym.build_problem(BLUEROV)
+    es = problem.error_system
+    R = problem.region.R_op
+    s_grid = R * np.array([1.0 / 6.0, 0.5, 1.0])
+    rng = np.random.default_rng(77)
+    for traj in problem.trajectories:
+        b = _Builder(problem, traj)
+        z = _z_syms()
+        h = es.S_function(z[0:6], z[6:12], z[12:18], b.jet,
+                          ca.DM(gain_vector(problem.gains)))[1] + z[6:12]
+        all_time = lift.lifts(b.fn("h", [z], h), 0)
+        tb = rh._taylor_bounds(b, z, h, s_grid, all_time)
+        assert tb is not None
+        bound = np.array([float(np.max(v)) for v in tb])
+        assert np.all(np.isfinite(bound))
+        Fh = b.fn("h", [z], h).map(POINTS)
+        J = b.fn("J", [z], ca.jacobian(h, z))
+        for k, s in enumerate(s_grid):
+            t = rng.uniform(0.0, traj.horizon, (1, POINTS))
+            p = (traj.box[:, 0:1] + (traj.box[:, 1:2] - traj.box[:, 0:1])
+                 * rng.random((traj.n_parameters, POINTS)) if traj.n_parameters
+                 else np.zeros((0, POINTS)))
+            d = rng.normal(size=(18, POINTS))
+            d /= np.linalg.norm(d, axis=0)
+            zz = d * s * np.maximum(rng.random(POINTS), 1e-3)
+            # a tenth along +- the top singular vectors of dh/dz(0) at their times
+            for i in range(POINTS // 10):
+                Ji = np.asarray(J(t[0, i], p[:, i], np.zeros(18)))
+                v = np.linalg.svd(Ji)[2][i % 2]
+                zz[:, i] = (1 if i % 4 < 2 else -1) * s * rng.uniform(0.5, 1.0) * v
+            H = np.asarray(Fh(t, p, zz))
+            ratio = np.linalg.norm(H, axis=0) / np.linalg.norm(zz, axis=0)
+            assert ratio.max() <= bound[k], (s, ratio.max(), bound[k])
+            if k == 0:  # not vacuous where the model is meant to win: the small balls
+                assert bound[k] <= 8 * ratio.max(), (s, ratio.max(), bound[k])
+        # the other bounds alone at the smallest radius: above the Taylor one, so that the
+        # soundness test of rho_curve above covers the Taylor bound
+        with monkeypatch.context() as m:
+            m.setattr(rh, "_taylor_bounds", lambda *a, **k: None)
+            L, _ = rh._h_ratio_bounds(b, z, h, s_grid[:1], all_time)
+        assert L[0] is not None and bound[0] < L[0], (bound[0], L[0])

@@ -463,7 +463,10 @@ def _taylor_bounds(b, z, h, s_grid, all_time: bool = False, pieces: int = TIME_P
     (:class:`.taylor.BallTaylor`) at every radius, the second-order one
     (:class:`.taylor.SecondOrderTaylor`, costlier) radius by radius upwards until it no
     longer beats ``existing`` (the other bounds, per radius and piece, None where there are
-    none) at the next radius on any piece (a shortcut only: every value kept is a bound)."""
+    none) at the next radius on any piece (a shortcut only: every value kept is a bound).
+    Both rest on h(0, w) = 0 for every w (S(0) = 0 for every jet, so also for the jets of
+    the lifted angles): the models carry c(w) = h(0, w) exactly, so h(z, w) = a^T z + ...
+    with no constant term, whatever the width of the enclosure [c]."""
     from auvsym.verify import taylor as tm
 
     F = b.fn("h_taylor", [z], h)
