@@ -445,9 +445,11 @@ def _h_ratio_bounds(b, z, h, s_grid, all_time: bool = False
                 "s sum_j int (1 - tau) dtau lambda(tau_j s), lambda bounding the second "
                 "derivative of h block by block (e1, e2, r; h is linear in r) and row by row")
     if taylor is not None:
-        how += ("; per piece also the ball Taylor model of h (verify/taylor.py: every node of "
-                "h's graph as c + a^T z + q, |q| <= Q ||z||^2 on the ball ||z|| <= s, sign(u) "
-                "u rewritten as |u|), ||h(z)|| / ||z|| <= ||[A]||_2 + s ||Q||_2")
+        how += ("; per piece also the ball Taylor models of h (verify/taylor.py: every node of "
+                "h's graph as c + a^T z + q, |q| <= Q ||z||^2 on the ball ||z|| <= s, or as c + "
+                "a^T z + z^T B z + r, |r| <= R ||z||^3; sign(u) * w * u rewritten as w * |u|), "
+                "||h(z)|| / ||z|| <= ||[A]||_2 + s ||Q||_2, or <= min(||[A]||_2 + s N_B, the "
+                "joint norm of [A, s M]) + s^2 ||R||_2")
     return out, how
 
 
