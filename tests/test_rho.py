@@ -273,8 +273,8 @@ def test_taylor_bound_of_h_on_bluerov_lies_above_fresh_random_ratios(monkeypatch
     s_grid = R * np.array([1.0 / 6.0, 0.5, 1.0])
     rng = np.random.default_rng(77)
     for traj in problem.trajectories:
-        b = _Builder(problem, traj)
-        z = _z_syms()
+        b = Builder(problem, traj)
+        z = z_syms()
         h = es.S_function(z[0:6], z[6:12], z[12:18], b.jet,
                           ca.DM(gain_vector(problem.gains)))[1] + z[6:12]
         all_time = lift.lifts(b.fn("h", [z], h), 0)

@@ -154,6 +154,7 @@ def rewrite_sign_products(F: ca.Function) -> ca.Function:
             args = [w[j] for j in i_[:n_args]]
             val = (ca.SX.binary(op, args[0], args[1]) if n_args == 2
                    else ca.SX.unary(op, args[0]))
+        assert val is not None  # every branch above sets it
         w[o] = val
         negs.pop(o, None)
         rec.pop(o, None)
@@ -587,7 +588,7 @@ class SecondOrderTaylor(BallTaylor):
       B' = sigma B, R' = R;
     - the rest as in :class:`BallTaylor`."""
 
-    def _lift(self, x: _P) -> _S:
+    def _lift(self, x: _P) -> _S:  # type: ignore[override]  # the second-order node type
         K = x.lo.shape[0]
         n = self.n_z
         za, zB = np.zeros((n, K)), np.zeros((n, n, K))
