@@ -1,7 +1,8 @@
 """zeta2, zeta4, zeta5 (verify/bounds/weight_sups.py): the estimates against a second
 implementation of N_B and N_B_dot in numpy (from the formulas of docs/check-gains.md, compared
 with the error system's CasADi function first), against the rank-one construction computed
-here, and against the closed forms (soundness: every estimate is an attained value, so at most the bound)."""
+here, and against the closed forms (soundness: every estimate is an attained value, so at
+most the bound)."""
 
 import math
 
