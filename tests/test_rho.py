@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 from auvsym.verify import rho as rh
 from auvsym.verify.bounds import BoundContext, BoundSettings, Builder, z_syms
+from auvsym.verify.interval_norms import interval_matrix_norm
 from auvsym.verify.sampling import Evaluator
 
 import auvsym
@@ -145,7 +146,7 @@ def test_interval_matrix_norm_bounds_every_member():
     mid = rng.normal(size=(6, 18)) * 10
     rad = np.abs(rng.normal(size=(6, 18)))
     lo, hi = mid - rad, mid + rad
-    ub = rh._interval_matrix_norm(lo, hi)
+    ub = interval_matrix_norm(lo, hi)
     members = lo + (hi - lo) * rng.random((3000, 6, 18))
     members[:1000] = np.where(rng.random((1000, 6, 18)) < 0.5, lo, hi)  # vertices
     assert np.linalg.norm(members, 2, axis=(1, 2)).max() <= ub

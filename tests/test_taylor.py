@@ -15,8 +15,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 import pytest
-from auvsym.verify import rho as rh
 from auvsym.verify import taylor as tm
+from auvsym.verify.interval_norms import interval_matrix_norm
 
 N_Z = 3
 
@@ -176,10 +176,10 @@ def test_ratio_bounds_lie_above_sampled_ratios(order):
     lo, hi, s = _boxes()
     if order == 1:
         enc = tm.BallTaylor(F, slice(1, 1 + N_Z)).evaluate(lo, hi, s)
-        bound = tm.ratio_bounds(enc, s, rh._interval_matrix_norm)
+        bound = tm.ratio_bounds(enc, s, interval_matrix_norm)
     else:
         enc = tm.SecondOrderTaylor(F, slice(1, 1 + N_Z)).evaluate(lo, hi, s)
-        bound = tm.second_order_ratio_bounds(enc, s, rh._interval_matrix_norm)
+        bound = tm.second_order_ratio_bounds(enc, s, interval_matrix_norm)
     rng = np.random.default_rng(7)
     for k in range(s.size):
         assert np.isfinite(bound[k])

@@ -30,6 +30,13 @@ from auvsym.verify.bounds import (
     z_syms,
 )
 from auvsym.verify.figures import Curve
+from auvsym.verify.interval_norms import (
+    TIME_PIECES,
+    interval_matrix_norm,
+    norm_up,
+    piecewise_matrix_norms,
+    round_up,
+)
 from auvsym.verify.sampling import (
     Block,
     Domain,
@@ -307,8 +314,6 @@ def _rho_parts(ctx: BoundContext, traj, s_grid) -> RhoBoundParts:
     return RhoBoundParts(traj.name, lips, cu, how, t_domain)
 
 
-#: Pieces of the first coordinate of the time block (t today) every enclosure is cut into.
-TIME_PIECES = 64
 
 #: The blocks of z = [e1; e2; r] (the second-order form bounds its terms block by block).
 _Z_BLOCKS = (slice(0, 6), slice(6, 12), slice(12, 18))
@@ -379,9 +384,9 @@ def _h_ratio_bounds(b, z, h, s_grid, all_time: bool = False
       of the c_ab), and row by row (|z^T H_i z| <= ||H_i||_2 ||z||^2 for the Hessian H_i of
       h_i, so sqrt(sum_i ||H_i||_2^2)). A0 is enclosed over time only.
 
-    Every matrix norm is bounded by :func:`_interval_matrix_norm` of an interval enclosure.
+    Every matrix norm is bounded by :func:`interval_matrix_norm` of an interval enclosure.
     ``all_time``: every enclosure over every t >= 0, the time block lifted to angles
-    (:func:`_piecewise_matrix_norms`); else over the time block as it is.
+    (:func:`piecewise_matrix_norms`); else over the time block as it is.
     """
     s_grid = np.asarray(s_grid, float)
     smax = float(np.max(s_grid))
@@ -391,7 +396,7 @@ def _h_ratio_bounds(b, z, h, s_grid, all_time: bool = False
     balls = [[*b.time_blocks(), Block.ball("z", 18, float(r) * (1 + 1e-12))] for r in radii]
     Jh = ca.jacobian(h, z)
     G = b.fn("dh_dz", [z], ca.vec(Jh))
-    enc = _piecewise_matrix_norms(G, balls, [(6, 18, None)], all_time=all_time)
+    enc = piecewise_matrix_norms(G, balls, [(6, 18, None)], all_time=all_time)
     L1 = [None if e is None else e[0] for e in enc]
     # a tighter cover of the ball at fewer radii: at most one |z_i| exceeds r / sqrt(2), so
     # the ball lies in the union over i of the boxes with |z_i| <= r and every other
@@ -416,13 +421,14 @@ def _h_ratio_bounds(b, z, h, s_grid, all_time: bool = False
         if any(v is None for v in L1[:n]):
             first = None
         else:
-            first = _up(np.einsum("j,jp->p", w1, np.array(L1[:n])))
+            first = round_up(np.einsum("j,jp->p", w1, np.array(L1[:n])))
         best = first
         if second is not None:
             a0, lam2 = second
             _, w2, n2 = _radial_weights(radii2, float(s))
             if all(v is not None for v in lam2[:n2]):
-                so = _up(a0 + _up(float(s) * np.einsum("j,jp->p", w2, np.array(lam2[:n2]))))
+                lam = np.einsum("j,jp->p", w2, np.array(lam2[:n2]))
+                so = round_up(a0 + round_up(float(s) * lam))
                 best = so if best is None else np.minimum(best, so)
         bests.append(best)
     taylor = _taylor_bounds(b, z, h, s_grid, all_time, existing=bests)
@@ -460,7 +466,7 @@ def _taylor_bounds(b, z, h, s_grid, all_time: bool = False, pieces: int = TIME_P
     radius s by the ball Taylor model of h (:mod:`.taylor`, :func:`.taylor.ratio_bounds`):
     inf on the pieces where the model was refused; None when it does not apply at all (an
     operation without a rule, or ``all_time`` and h does not lift). The pieces are those of
-    :func:`_piecewise_matrix_norms` (the first coordinate of the time block, or of the
+    :func:`piecewise_matrix_norms` (the first coordinate of the time block, or of the
     lifted angles with ``all_time``). Both models are evaluated: the first-order one
     (:class:`.taylor.BallTaylor`) at every radius, the second-order one
     (:class:`.taylor.SecondOrderTaylor`, costlier) radius by radius upwards until it no
@@ -503,14 +509,14 @@ def _taylor_bounds(b, z, h, s_grid, all_time: bool = False, pieces: int = TIME_P
     # the radii a little above the grid's (as for the other enclosures)
     radii = np.repeat(np.asarray(s_grid, float) * (1 + 1e-12), pieces)
     enc = model.evaluate(np.tile(L, k), np.tile(H, k), radii)
-    bound = tm.ratio_bounds(enc, radii, _interval_matrix_norm)
+    bound = tm.ratio_bounds(enc, radii, interval_matrix_norm)
     out = [bound[i * pieces:(i + 1) * pieces] for i in range(k)]
     # the second-order model, one radius at a time (its B is n x n per column)
     second = tm.SecondOrderTaylor(G, slice(n_w, n_w + 18))
     for i in np.argsort(s_grid):
         r_i = radii[i * pieces:(i + 1) * pieces]
         enc2 = second.evaluate(L, H, r_i)
-        b2 = tm.second_order_ratio_bounds(enc2, r_i, _interval_matrix_norm)
+        b2 = tm.second_order_ratio_bounds(enc2, r_i, interval_matrix_norm)
         out[i] = np.minimum(out[i], b2)
         up = [j for j in range(k) if s_grid[j] > s_grid[i]]
         if existing is not None and up:
@@ -535,7 +541,7 @@ def _cover_norms(G, time_blocks, radii, all_time: bool = False) -> list[np.ndarr
             hi = np.full(18, float(r) / math.sqrt(2.0) * (1 + 1e-12))
             hi[i] = float(r) * (1 + 1e-12)
             sets.append([*time_blocks, Block.interval("z", -hi, hi)])
-    enc = _piecewise_matrix_norms(G, sets, [(6, 18, None)], all_time=all_time)
+    enc = piecewise_matrix_norms(G, sets, [(6, 18, None)], all_time=all_time)
     out: list[np.ndarray | None] = []
     for j in range(len(radii)):
         part = enc[18 * j:18 * (j + 1)]
@@ -560,7 +566,7 @@ def _second_order(b, z, Jh, radii, all_time: bool = False
     G = b.fn("dh_dz", [z], ca.vec(Jh))
     sub = 4  # A0 is cheap: enclosed over 4 sub-pieces of each piece
     zero = [[*b.time_blocks(), Block.fixed("z", np.zeros(18))]]
-    a0 = _piecewise_matrix_norms(G, zero, [(6, 18, None)], pieces=TIME_PIECES * sub,
+    a0 = piecewise_matrix_norms(G, zero, [(6, 18, None)], pieces=TIME_PIECES * sub,
                                  all_time=all_time)[0]
     if a0 is None:
         return None
@@ -580,14 +586,14 @@ def _second_order(b, z, Jh, radii, all_time: bool = False
                 for l in range(18) for k in range(18)]
         specs.append((18, 18, np.asarray(rows)))
     balls = [[*b.time_blocks(), Block.ball("z", 18, float(r) * (1 + 1e-12))] for r in radii]
-    blocks = _piecewise_matrix_norms(GH, balls, specs, all_time=all_time)
+    blocks = piecewise_matrix_norms(GH, balls, specs, all_time=all_time)
     lams: list[np.ndarray | None] = []
     for cb in blocks:
         if cb is None:
             lams.append(None)
             continue
         c = {p: cb[j] for j, p in enumerate(pairs)}  # each (pieces,)
-        off = _up(0.5 * (c[0, 1] + c[1, 0]))
+        off = round_up(0.5 * (c[0, 1] + c[1, 0]))
         nil = np.zeros(TIME_PIECES)
         C = np.stack([np.stack([c[0, 0], off, c[2, 0]], axis=-1),
                       np.stack([off, c[1, 1], c[2, 1]], axis=-1),
@@ -597,115 +603,8 @@ def _second_order(b, z, Jh, radii, all_time: bool = False
         # covers them
         sq = np.sum([cb[j] ** 2 for j in range(len(pairs), len(specs))], axis=0)
         rowwise = np.sqrt(sq) * (1 + 1e-12)
-        lams.append(np.minimum(_norm_up(C), rowwise))
+        lams.append(np.minimum(norm_up(C), rowwise))
     return a0_piece, lams
-
-
-def _up(x):
-    """x rounded up after one floating-point operation (a relative 4 eps suffices)."""
-    return np.asarray(x) * (1 + 4 * np.finfo(float).eps)
-
-
-def _norm_up(A: np.ndarray):
-    """||A||_2 of a float matrix (or of each of a stack, the last two axes), rounded up:
-    numpy's SVD is backward stable with a relative error of a few n eps; a relative 1e-10
-    covers it."""
-    return np.linalg.norm(A, 2, axis=(-2, -1)) * (1 + 1e-10) + 1e-300
-
-
-def _interval_matrix_norm(lo: np.ndarray, hi: np.ndarray):
-    """A certified upper bound of sup ||A||_2 over lo <= A <= hi (entrywise, finite ends; a
-    stack of matrices along the leading axes gives one bound each): the smaller of ||M||_2
-    with M = max(|lo|, |hi|) (|A| <= M, and the spectral norm is monotone on nonnegative
-    matrices) and ||A_mid||_2 + ||A_rad||_2 with A_mid any float matrix and A_rad >=
-    |A - A_mid| entrywise (rounded up)."""
-    mag = np.maximum(np.abs(lo), np.abs(hi))
-    best = _norm_up(mag)
-    mid = 0.5 * lo + 0.5 * hi
-    ok = np.all(np.isfinite(mid), axis=(-2, -1))
-    mid = np.where(np.isfinite(mid), mid, 0.0)
-    rad = np.nextafter(np.maximum(hi - mid, mid - lo), np.inf)
-    rad = np.where(np.isfinite(rad), rad, 0.0)
-    centred = _up(_norm_up(mid) + _norm_up(rad))
-    out = np.where(ok, np.minimum(best, centred), best)
-    return float(out) if out.ndim == 0 else out
-
-
-def _piecewise_matrix_norms(F, block_sets, specs, pieces: int = TIME_PIECES,
-                            all_time: bool = False) -> list[list[np.ndarray] | None]:
-    """Certified sups of ||A||_2 per piece, for each set of blocks in ``block_sets`` (the
-    same structure, other boxes) and each matrix of ``specs``, in one vectorised interval
-    evaluation of F.
-
-    Each set's box is cut into ``pieces`` sub-boxes that split the first coordinate of the
-    first block (time) evenly and cover it. A spec ``(m, n, rows)`` is the m x n matrix
-    whose column-major entries are the entries ``rows`` of F's dense output (all of them
-    when None; -1 for an entry that is zero); its norm on a piece is bounded by
-    :func:`_interval_matrix_norm`. Returns, per set, one array of ``pieces`` bounds per
-    spec, or None for a set whose enclosure is not finite; all None when interval
-    arithmetic does not support the function.
-
-    ``all_time``: the first block (time) is replaced by the angles its sinusoids lift to
-    (:func:`~auvsym.verify.bounds.lift_blocks`), so that the bounds hold for every t >= 0,
-    and the pieces split the first angle; all None when F does not lift (t left outside
-    sinusoids), never a silent [0, T].
-    """
-    from auvsym.verify.interval import IntervalFunction
-
-    if all_time:
-        lifted, first, _split, domain, _factor = lift_blocks(F, block_sets[0])
-        if domain != lift.ALL_TIME:
-            return [None] * len(block_sets)
-        if first and first[0].name == "angles":
-            F = lifted
-            block_sets = [[first[0], *bs[1:]] for bs in block_sets]
-
-    Ls, Hs = [], []
-    for blocks in block_sets:
-        boxes = [bl.box() for bl in blocks]
-        lo = np.concatenate([bx[0] for bx in boxes])
-        hi = np.concatenate([bx[1] for bx in boxes])
-        L = np.repeat(lo[:, None], pieces, axis=1)
-        H = np.repeat(hi[:, None], pieces, axis=1)
-        edges = np.linspace(lo[0], hi[0], pieces + 1)
-        edges[0], edges[-1] = lo[0], hi[0]
-        L[0], H[0] = edges[:-1], edges[1:]
-        Ls.append(L)
-        Hs.append(H)
-    x = ca.SX.sym("x", Ls[0].shape[0])
-    args, j = [], 0
-    for bl in block_sets[0]:
-        args.append(x[j : j + bl.size])
-        j += bl.size
-    G = ca.Function("G", [x], [F(*args)])
-    try:
-        olo, ohi = IntervalFunction(G).evaluate([np.hstack(Ls)], [np.hstack(Hs)])
-    except (NotImplementedError, ValueError):
-        return [None] * len(block_sets)
-    nz = np.asarray(G.sparsity_out(0).row(), dtype=int)  # structural nonzeros of the output
-    size = G.size1_out(0) * G.size2_out(0)
-    out: list[list[np.ndarray] | None] = []
-    for k in range(len(block_sets)):
-        plo = olo[0][:, k * pieces:(k + 1) * pieces]
-        phi = ohi[0][:, k * pieces:(k + 1) * pieces]
-        if not (np.all(np.isfinite(plo)) and np.all(np.isfinite(phi))):
-            out.append(None)
-            continue
-        flo, fhi = np.zeros((size, pieces)), np.zeros((size, pieces))
-        flo[nz], fhi[nz] = plo, phi
-        per_spec = []
-        for m, n, rows in specs:
-            if rows is None:
-                slo, shi = flo, fhi
-            else:  # a row -1 is a structural zero
-                slo = np.where((rows >= 0)[:, None], flo[np.maximum(rows, 0)], 0.0)
-                shi = np.where((rows >= 0)[:, None], fhi[np.maximum(rows, 0)], 0.0)
-            # (m n, pieces) -> (pieces, m, n), column-major within each matrix
-            per_spec.append(_interval_matrix_norm(
-                slo.T.reshape((pieces, n, m)).transpose(0, 2, 1),
-                shi.T.reshape((pieces, n, m)).transpose(0, 2, 1)))
-        out.append(per_spec)
-    return out
 
 
 #: Above this size of the second derivative's SX graph the second-order form of rho is not
