@@ -40,10 +40,10 @@ def _cli(config, cache, extra=(), env_extra=None):
 def _sampling_rate(config, n: int):
     """Samples per second of the mapped estimators (trajectory jet and N_d), compiled vs VM."""
     import casadi as ca
-    from auvsym.verify import sampling as smp
 
     import auvsym
     from auvsym.control.rise_nn import gain_vector
+    from auvsym.verify import sampling as smp
 
     problem = auvsym.build_problem(config)
     traj = problem.trajectories[0]

@@ -20,10 +20,10 @@ import warnings
 from pathlib import Path
 
 import numpy as np
-from auvsym.sim import simulate
-from auvsym.sim.integrate import IntegratorWarning
 
 import auvsym
+from auvsym.sim import simulate
+from auvsym.sim.integrate import IntegratorWarning
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -34,6 +34,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
+
 from auvsym.sim.montecarlo import Engine, KernelSettings, ProblemSource, problem_for
 from auvsym.sim.roa import _roa_task, radius_map_for
 

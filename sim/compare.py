@@ -45,10 +45,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from auvsym.sim import integrate, outputs
 from scipy.integrate import trapezoid
 
 from auvsym.errors import ConfigError
+from auvsym.sim import integrate, outputs
 
 __all__ = ["DEFAULT_CONTROLLERS", "CompareResult", "RunRecord", "build_controller",
            "compare", "problem_for", "run_figures", "aggregate", "PER_DOF", "SCALARS"]

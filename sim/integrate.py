@@ -30,11 +30,11 @@ from typing import Any, cast
 
 import casadi as ca
 import numpy as np
-from auvsym.sim.closed_loop import ClosedLoop
-from auvsym.sim.outputs import time_series
 
 from auvsym._casadi import compile_cache as codegen
 from auvsym.errors import ConfigError
+from auvsym.sim.closed_loop import ClosedLoop
+from auvsym.sim.outputs import time_series
 
 __all__ = ["METHODS", "INTEGRATORS", "IDAS_OPTIONS", "MODES", "IntegratorWarning", "SimResult",
            "simulate", "idas_report"]

@@ -56,9 +56,9 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
-from auvsym.sim.integrate import BufferedCall
 
 from auvsym.errors import ConfigError, UsageError
+from auvsym.sim.integrate import BufferedCall
 
 __all__ = [
     "Engine",

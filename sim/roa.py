@@ -55,6 +55,9 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+from scipy.special import betaincinv
+
+from auvsym.errors import ConfigError
 from auvsym.sim.integrate import BufferedCall
 from auvsym.sim.montecarlo import (
     Engine,
@@ -63,9 +66,6 @@ from auvsym.sim.montecarlo import (
     kernel_for,
     problem_for,
 )
-from scipy.special import betaincinv
-
-from auvsym.errors import ConfigError
 
 __all__ = [
     "RADIUS_FACTORS",

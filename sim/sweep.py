@@ -29,6 +29,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from auvsym.errors import ConfigError
 from auvsym.sim.montecarlo import (
     Engine,
     KernelSettings,
@@ -37,8 +39,6 @@ from auvsym.sim.montecarlo import (
     run_initial_state,
 )
 from auvsym.sim.roa import _num, clopper_pearson_lower, run_at_radius
-
-from auvsym.errors import ConfigError
 
 __all__ = ["GAIN_AXES", "parse_grid", "grid_points", "run_sweep", "write_outputs",
            "SWEEP_FILES"]

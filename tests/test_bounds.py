@@ -12,9 +12,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from auvsym.verify import BoundSettings, estimate_bounds
 
 import auvsym
+from auvsym.verify import BoundSettings, estimate_bounds
 
 DATA = Path(__file__).parent / "data"
 M_TOY, D_TOY, A_TOY, W_TOY = 2.0, 3.0, 0.5, 0.8

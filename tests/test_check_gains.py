@@ -7,9 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from auvsym.verify.conditions import REPORTED_ONLY
 from conftest import PAPER_CONFIG, ROOT
 from test_bounds import toy_config
+
+from auvsym.verify.conditions import REPORTED_ONLY
 
 FIGS = ("zeta1", "zeta2", "zeta3", "zeta4", "zeta5")
 IDS = {"35a", "35b", "35c", "35c_printed", "35d_V0", "35d_set_S"}

@@ -11,12 +11,12 @@ import json
 import numpy as np
 import pytest
 import yaml
-from auvsym.sim import compare as cmp
 from conftest import ROOT
 
 import auvsym
 from auvsym.model import perturb
 from auvsym.model.vehicles import load_vehicle
+from auvsym.sim import compare as cmp
 
 
 def _short(paper_config_dict, horizon=20.0, **sim):

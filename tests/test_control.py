@@ -9,7 +9,6 @@ import casadi as ca
 import numpy as np
 import pytest
 import yaml
-from auvsym.sim import simulate
 from conftest import PAPER_CONFIG
 
 import auvsym
@@ -17,6 +16,7 @@ from auvsym.control import controller_names
 from auvsym.control.pd import PD
 from auvsym.errors import ConfigError
 from auvsym.model import kinematics as kin
+from auvsym.sim import simulate
 
 KP = [2000, 2000, 2000, 4000, 4000, 4000]
 KD = [4000] * 6

@@ -12,7 +12,6 @@ import copy
 
 import numpy as np
 import pytest
-from auvsym.sim import simulate
 
 import auvsym
 from auvsym import config as cfgmod
@@ -25,6 +24,7 @@ from auvsym.control.smc import SlidingMode
 from auvsym.errors import ConfigError
 from auvsym.model import kinematics as kin
 from auvsym.model.vehicles import load_vehicle
+from auvsym.sim import simulate
 
 RNG = np.random.default_rng(7)
 GAINS = {"k1": [1, 1, 0.5, 3, 3, 5], "ks": [4000, 4000, 7000, 8000, 8000, 7000],

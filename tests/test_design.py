@@ -22,12 +22,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from auvsym.verify.bounds import BoundSettings
-from auvsym.verify.conditions import REPORTED_ONLY
-from auvsym.verify.registry import estimate_bounds
 
 import auvsym
 from auvsym.cli.main import main as cli_main
+from auvsym.verify.bounds import BoundSettings
+from auvsym.verify.conditions import REPORTED_ONLY
+from auvsym.verify.registry import estimate_bounds
 
 DATA = Path(__file__).parent / "data"
 ROOT = Path(__file__).resolve().parents[1]

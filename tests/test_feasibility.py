@@ -8,6 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from scipy.optimize import lsq_linear
+
+import auvsym
+from auvsym.model.actuation import allocation_matrix_of, thrusters_of
+from auvsym.model.vehicles import load_vehicle
 from auvsym.verify import check_gains
 from auvsym.verify import report as rep
 from auvsym.verify.actuation import (
@@ -17,11 +22,6 @@ from auvsym.verify.actuation import (
     attainable_range,
     utilisation,
 )
-from scipy.optimize import lsq_linear
-
-import auvsym
-from auvsym.model.actuation import allocation_matrix_of, thrusters_of
-from auvsym.model.vehicles import load_vehicle
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = 400
@@ -184,10 +184,10 @@ def test_unsolved_wrenches_leave_the_answer_undetermined():
     import copy
 
     import yaml
-    from auvsym.verify.actuation import actuator_feasibility
     from conftest import ROOT
 
     import auvsym
+    from auvsym.verify.actuation import actuator_feasibility
 
     d = yaml.safe_load((ROOT / "examples/bluerov2_heavy.yaml").read_text())
     e = copy.deepcopy(d)

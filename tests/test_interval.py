@@ -7,13 +7,13 @@ from fractions import Fraction
 import casadi as ca
 import numpy as np
 import pytest
-from auvsym.verify.branch_and_bound import BBResult, enclose, maximize_norm, norm_upper
-from auvsym.verify.interval import IntervalFunction
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from auvsym.errors import ModelError
 from auvsym.model import kinematics as kin
+from auvsym.verify.branch_and_bound import BBResult, enclose, maximize_norm, norm_upper
+from auvsym.verify.interval import IntervalFunction
 
 _X = ca.SX.sym("x")
 _Y = ca.SX.sym("y")

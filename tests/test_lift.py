@@ -8,15 +8,15 @@ import casadi as ca
 import numpy as np
 import pytest
 import yaml
+
+from auvsym import build_problem
+from auvsym.model import kinematics as kin
 from auvsym.verify import bounds as bd
 from auvsym.verify import check_gains
 from auvsym.verify.bounds import BoundContext, BoundSettings
 from auvsym.verify.figures import ALL_TIME
 from auvsym.verify.lift import N_MAX, lift_time, lifts
 from auvsym.verify.sampling import Evaluator
-
-from auvsym import build_problem
-from auvsym.model import kinematics as kin
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -7,13 +7,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from scipy.integrate import cumulative_trapezoid
+
+from auvsym.problem import build_problem
 from auvsym.sim import outputs
 from auvsym.sim import validate as val
 from auvsym.sim.integrate import simulate
 from auvsym.verify import check_gains
-from scipy.integrate import cumulative_trapezoid
-
-from auvsym.problem import build_problem
 
 ROOT = Path(__file__).resolve().parents[1]
 

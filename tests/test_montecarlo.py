@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from auvsym.sim.montecarlo import (
     Engine,
     Kernel,
@@ -161,6 +162,7 @@ def test_local_cluster_matches_synchronous(tmp_path):
     """Two worker processes: the toy map and a short Monte Carlo study give the results of
     the synchronous path; a flaky task is retried; a broken one is reported."""
     import cloudpickle
+
     from auvsym.sim.roa import run_roa
 
     cloudpickle.register_pickle_by_value(sys.modules[__name__])  # workers need not import us

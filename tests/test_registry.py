@@ -6,6 +6,11 @@ import json
 
 import numpy as np
 import pytest
+from test_bounds import toy_config
+from test_sim_validate import check_dict
+
+import auvsym
+from auvsym.cli.check import StageProgress
 from auvsym.sim import outputs, simulate, validate
 from auvsym.verify import (
     DEFAULT_REGISTRY,
@@ -19,11 +24,6 @@ from auvsym.verify import (
     sampling,
 )
 from auvsym.verify import report as rep
-from test_bounds import toy_config
-from test_sim_validate import check_dict
-
-import auvsym
-from auvsym.cli.check import StageProgress
 
 QUICK = {"samples": 300, "multistart": 1, "certify": False}
 

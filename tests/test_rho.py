@@ -17,11 +17,11 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 import pytest
+
+import auvsym
 from auvsym.verify import rho as rh
 from auvsym.verify.bounds import BoundContext, BoundSettings, _Builder, _z_syms
 from auvsym.verify.sampling import Evaluator
-
-import auvsym
 
 ROOT = Path(__file__).resolve().parents[1]
 LINEAR = ROOT / "examples" / "linear_hold_certified.yaml"

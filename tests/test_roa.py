@@ -12,14 +12,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from auvsym.sim.montecarlo import ProblemSource, problem_for
-from auvsym.sim.roa import clopper_pearson_lower, direction, radius_map_for
-from auvsym.verify.conditions import initial_y
 from scipy.stats import binomtest
 
 import auvsym
 from auvsym import config as cfgmod
 from auvsym.cli.main import main
+from auvsym.sim.montecarlo import ProblemSource, problem_for
+from auvsym.sim.roa import clopper_pearson_lower, direction, radius_map_for
+from auvsym.verify.conditions import initial_y
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "examples" / "fischer2011.yaml"

@@ -16,12 +16,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from auvsym.sim import simulate
-from auvsym.verify.sampled import fast_mode_limit, rate_needed, sampled_condition
 from scipy.linalg import expm
 
 import auvsym
 from auvsym import config as cfgmod
+from auvsym.sim import simulate
+from auvsym.verify.sampled import fast_mode_limit, rate_needed, sampled_condition
 
 ROOT = Path(__file__).resolve().parents[1]
 LINEAR = ROOT / "examples" / "linear_hold.yaml"

@@ -3,12 +3,12 @@
 
 import numpy as np
 import pytest
-from auvsym.sim import ClosedLoop, simulate
-from auvsym.sim.validate import E1_THRESHOLD, FINAL_WINDOW
 from conftest import PAPER_CONFIG
 
 import auvsym
 from auvsym.errors import ConfigError
+from auvsym.sim import ClosedLoop, simulate
+from auvsym.sim.validate import E1_THRESHOLD, FINAL_WINDOW
 
 
 @pytest.fixture(scope="module", autouse=True)

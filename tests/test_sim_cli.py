@@ -4,8 +4,9 @@ import json
 
 import numpy as np
 import pytest
-from auvsym.verify.registry import DEFAULT_REGISTRY
 from conftest import PAPER_CONFIG
+
+from auvsym.verify.registry import DEFAULT_REGISTRY
 
 
 def _hook(key):

@@ -5,11 +5,11 @@ import copy
 import numpy as np
 import pytest
 import yaml
-from auvsym.sim import simulate
-from auvsym.sim.reference_numpy import NumpyClosedLoop, solve_reference
 from conftest import PAPER_CONFIG
 
 import auvsym
+from auvsym.sim import simulate
+from auvsym.sim.reference_numpy import NumpyClosedLoop, solve_reference
 
 
 @pytest.fixture(scope="module")

@@ -4,9 +4,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from auvsym.sim import outputs, simulate, validate
 
 import auvsym
+from auvsym.sim import outputs, simulate, validate
 
 PAPER_CONFIG = Path(__file__).resolve().parents[1] / "examples" / "fischer2011.yaml"
 

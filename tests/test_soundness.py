@@ -17,14 +17,14 @@ import math
 import casadi as ca
 import numpy as np
 import pytest
-from auvsym.verify import BoundSettings, Figure, check, estimate_bounds
-from auvsym.verify import bounds as bd
-from auvsym.verify import interval as iv
 from test_bounds import toy_config
 
 import auvsym
 from auvsym.control import network as nn
 from auvsym.model import kinematics as kin
+from auvsym.verify import BoundSettings, Figure, check, estimate_bounds
+from auvsym.verify import bounds as bd
+from auvsym.verify import interval as iv
 
 T0, WIDTH = 13.37, 0.01  # the spike: a Gaussian bump of width 0.01 s at t = 13.37 s
 BUMP = f"exp(-((t-{T0})/{WIDTH})**2)"

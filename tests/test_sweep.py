@@ -9,11 +9,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from auvsym.sim.montecarlo import ProblemSource, problem_for
-from auvsym.sim.sweep import grid_points, parse_grid
 
 from auvsym.cli.main import main
 from auvsym.errors import ConfigError
+from auvsym.sim.montecarlo import ProblemSource, problem_for
+from auvsym.sim.sweep import grid_points, parse_grid
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "examples" / "fischer2011.yaml"

@@ -9,13 +9,13 @@ import copy
 import casadi as ca
 import numpy as np
 import pytest
-from auvsym.sim import outputs, simulate
 
 import auvsym
 from auvsym.errors import ConfigError
 from auvsym.model.disturbance import Disturbance
 from auvsym.model.vehicles import load_vehicle
 from auvsym.plant import Plant
+from auvsym.sim import outputs, simulate
 
 ROV_GAINS = {"k1": [2] * 6, "ks": [500, 500, 500, 50, 50, 50], "alpha": [2] * 6,
              "beta": [2, 2, 2, 0.2, 0.2, 0.2]}

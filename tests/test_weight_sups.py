@@ -7,15 +7,15 @@ import math
 
 import numpy as np
 import pytest
-from auvsym.verify import bounds as bd
-from auvsym.verify.bounds import BoundContext, BoundSettings
-from auvsym.verify.registry import DEFAULT_REGISTRY
-from auvsym.verify.sampling import Evaluator
 from conftest import PAPER_CONFIG, ROOT
 from scipy.optimize import minimize
 from test_bounds import toy_config
 
 import auvsym
+from auvsym.verify import bounds as bd
+from auvsym.verify.bounds import BoundContext, BoundSettings
+from auvsym.verify.registry import DEFAULT_REGISTRY
+from auvsym.verify.sampling import Evaluator
 
 BLUEROV_CONFIG = ROOT / "examples" / "bluerov2_heavy.yaml"
 NB_STAGE = "zeta2, zeta4, zeta5"

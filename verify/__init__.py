@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
 from auvsym.verify.actuation import actuator_feasibility
 from auvsym.verify.bounds import BoundSettings
 from auvsym.verify.conditions import SUGGEST_MARGIN, Verdict, check

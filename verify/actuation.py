@@ -39,11 +39,11 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
-from auvsym.verify.sampling import Evaluator
 from scipy.optimize import minimize
 
 from auvsym.errors import ModelError
 from auvsym.model import actuation as act
+from auvsym.verify.sampling import Evaluator
 
 __all__ = ["WRENCH_AXES", "Feasibility", "attainable_range", "utilisation",
            "needed_wrench_function", "actuator_feasibility"]

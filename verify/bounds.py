@@ -25,6 +25,10 @@ from typing import Any, NamedTuple, cast
 
 import casadi as ca
 import numpy as np
+
+from auvsym.control import network as nn
+from auvsym.control.rise_nn import GAINS, gain_vector
+from auvsym.model import kinematics as kin
 from auvsym.verify import lift
 from auvsym.verify.figures import Figure
 from auvsym.verify.sampling import (
@@ -37,10 +41,6 @@ from auvsym.verify.sampling import (
     local_objective,
     sample_domain,
 )
-
-from auvsym.control import network as nn
-from auvsym.control.rise_nn import GAINS, gain_vector
-from auvsym.model import kinematics as kin
 
 __all__ = ["BoundSettings", "BoundContext", "Certified", "Member", "over_set", "TrajectorySups",
            "JacobianSups", "NdTrajectory", "NBClosedForms", "BestEstimate"]

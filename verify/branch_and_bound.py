@@ -15,9 +15,9 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
-from auvsym.verify.interval import IntervalFunction, _up
 
 from auvsym.errors import ModelError
+from auvsym.verify.interval import IntervalFunction, _up
 
 __all__ = ["BBResult", "Enclosure", "enclose", "maximize_norm", "norm_upper"]
 

@@ -28,6 +28,7 @@ from fractions import Fraction
 from typing import NamedTuple
 
 import casadi as ca
+
 from auvsym.verify.figures import ALL_TIME
 
 __all__ = ["N_MAX", "ALL_TIME", "AngleGroup", "Lifted", "lift_time", "lifts", "orbit_period",

@@ -16,6 +16,9 @@ from typing import NamedTuple, cast
 
 import casadi as ca
 import numpy as np
+
+from auvsym.control import network as nn
+from auvsym.control.rise_nn import gain_vector
 from auvsym.verify import lift
 from auvsym.verify.bounds import (
     GAINS_SIZE,
@@ -40,9 +43,6 @@ from auvsym.verify.sampling import (
     local_problem,
     sample_domain,
 )
-
-from auvsym.control import network as nn
-from auvsym.control.rise_nn import gain_vector
 
 __all__ = ["RhoEstimate", "RHO_NOTE", "estimate_rho", "RhoBoundParts", "update_law_constant",
            "update_law_coefficient", "CENTRED_MAX_INSTRUCTIONS", "rho_curve", "report_rho",

@@ -49,6 +49,9 @@ from typing import Any, cast
 
 import casadi as ca
 import numpy as np
+from scipy.optimize import minimize
+
+from auvsym.control import network as nn
 from auvsym.verify.sampling import (
     Block,
     Domain,
@@ -57,9 +60,6 @@ from auvsym.verify.sampling import (
     local_max,
     local_problem,
 )
-from scipy.optimize import minimize
-
-from auvsym.control import network as nn
 
 __all__ = ["estimate", "weight_blocks", "nn_function", "structured_estimate",
            "ZETA_NAMES", "INSIDE", "X_S2_EXTREME"]
