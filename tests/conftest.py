@@ -1,15 +1,23 @@
-"""Shared fixtures: the paper's config as data, and a runner for the installed CLI."""
+"""Shared fixtures: the paper's config as data, and a runner for the installed CLI.
 
-import shutil
+Paths (the repository, the example configs) and shared builders live in ``helpers.py``
+(``from helpers import PAPER_CONFIG, EXAMPLES, ...``); this file re-exports the paths as
+fixtures.
+
+Parallel runs (pytest-xdist): every test writes under its own ``tmp_path``. The compile cache
+``$AUVSYM_CACHE`` is shared by the workers: ``auvsym._casadi.compile_cache.build`` writes each
+file to a temporary name in the library's folder and moves it into place with ``os.replace``
+(manifest last), so two workers building the same key each get a complete library and neither
+loads a half-written one.
+"""
+
 import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 import yaml
+from helpers import EXAMPLES, PAPER_CONFIG, ROOT, auvsym_cmd
 
-ROOT = Path(__file__).resolve().parents[1]
-PAPER_CONFIG = ROOT / "examples" / "fischer2011.yaml"
+__all__ = ["EXAMPLES", "PAPER_CONFIG", "ROOT"]
 
 
 @pytest.fixture
@@ -17,15 +25,10 @@ def paper_config_dict():
     return yaml.safe_load(PAPER_CONFIG.read_text())
 
 
-def _auvsym_cmd():
-    exe = shutil.which("auvsym", path=str(Path(sys.executable).parent))
-    return [exe] if exe else [sys.executable, "-m", "auvsym.cli.main"]
-
-
 @pytest.fixture
 def run_cli():
     def run(*args, cwd=None, timeout=600):
-        return subprocess.run([*_auvsym_cmd(), *map(str, args)], capture_output=True, text=True,
+        return subprocess.run([*auvsym_cmd(), *map(str, args)], capture_output=True, text=True,
                               cwd=cwd, timeout=timeout)
     return run
 

@@ -20,15 +20,15 @@ from pathlib import Path
 
 import pytest
 import yaml
+from helpers import EXAMPLES, TOY_VEHICLE
 
-ROOT = Path(__file__).resolve().parents[1]
 AUVSYM = [str(Path(sys.executable).parent / "auvsym")]
 
 
 @pytest.mark.slow
 def test_35b_not_certain_with_a_finite_horizon_zeta5(tmp_path):
-    cfg = yaml.safe_load((ROOT / "examples/linear_hold_certified.yaml").read_text())
-    cfg["vehicle"] = str(ROOT / "examples/vehicles/toy_linear.yaml")
+    cfg = yaml.safe_load((EXAMPLES["linear_hold_certified"]).read_text())
+    cfg["vehicle"] = str(TOY_VEHICLE)
     cfg["trajectories"][0]["eta_d"][2] = "t/100"
     cfg["initial_state"]["nu"] = [0, 0, 0.01, 0, 0, 0]
     path = tmp_path / "helix_z.yaml"

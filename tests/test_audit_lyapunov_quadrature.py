@@ -29,8 +29,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from helpers import EXAMPLES, TOY_VEHICLE
 
-ROOT = Path(__file__).resolve().parents[1]
 AUVSYM = [str(Path(sys.executable).parent / "auvsym")]
 
 
@@ -49,8 +49,8 @@ def _J(eta):
 
 @pytest.mark.slow
 def test_certified_long_run_is_not_a_contradiction(tmp_path):
-    cfg = yaml.safe_load((ROOT / "examples/linear_hold_certified.yaml").read_text())
-    cfg["vehicle"] = str(ROOT / "examples/vehicles/toy_linear.yaml")
+    cfg = yaml.safe_load((EXAMPLES["linear_hold_certified"]).read_text())
+    cfg["vehicle"] = str(TOY_VEHICLE)
     cfg["gains"]["beta"] = 0.14
     cfg["simulation"]["horizon"] = 400.0
     path = tmp_path / "linear_beta014.yaml"

@@ -8,34 +8,13 @@ exactly (N_d = f_d_dot with no disturbance does not depend on the errors).
 """
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import A_TOY, D_TOY, M_TOY, PAPER_CONFIG, W_TOY, toy_config
 
 import auvsym
 from auvsym.verify import BoundSettings, estimate_bounds
-
-DATA = Path(__file__).parent / "data"
-M_TOY, D_TOY, A_TOY, W_TOY = 2.0, 3.0, 0.5, 0.8
-
-
-def toy_config(amplitude=A_TOY, **over):
-    cfg = {
-        "vehicle": str(DATA / "toy_linear.yaml"),
-        "trajectories": [{"name": "sine", "eta_d": [f"{amplitude}*sin({W_TOY}*t)", "0", "0",
-                                                     "0", "0", "0"], "horizon": 20.0}],
-        "disturbance": {"model": "none"},
-        "gains": {"k1": 2.0, "ks": 50.0, "alpha": 3.0, "beta": 2.0},
-        "network": {"hidden": 2, "Gamma1": 0.1, "Gamma2": 0.1, "W_B": 0.01, "V_B": 0.01,
-                    "W_hat0": {"kind": "zeros"}, "V_hat0": {"kind": "zeros"}},
-        "initial_state": {"eta": [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]},
-        "region": {"R_op": 0.3, "r_dot_max": 1.0},
-        "estimation": {"samples": 2000, "seed": 0, "multistart": 4},
-    }
-    for k, v in over.items():
-        cfg[k] = v
-    return cfg
 
 
 def exact_toy():
@@ -95,7 +74,7 @@ def test_f_d_dot_vanishes_along_the_paper_helix():
     """On the helix the desired body velocity is constant, so f_d is constant: N_d = tau_d_dot.
 
     With the disturbance off, the tool must find sup ||N_d|| = 0 at e = 0 (only f_d_dot)."""
-    problem = auvsym.build_problem("examples/fischer2011.yaml")
+    problem = auvsym.build_problem(PAPER_CONFIG)
     es = problem.error_system
     traj = problem.trajectories[0]
     ts = np.linspace(0, 100, 101)
@@ -107,7 +86,7 @@ def test_f_d_dot_vanishes_along_the_paper_helix():
 def test_35c_fails_for_the_paper_gains_without_estimates(toy_bounds):
     from auvsym.verify import check
 
-    problem = auvsym.build_problem("examples/fischer2011.yaml")
+    problem = auvsym.build_problem(PAPER_CONFIG)
     _, b = toy_bounds
     # any bounds: (35c) needs alpha_min > Jbar^2/(4 k_B) >= 1/(4 min k1) = 0.5 > 0.1
     v = check(problem, b)

@@ -7,8 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from conftest import PAPER_CONFIG, ROOT
-from test_bounds import toy_config
+from helpers import EXAMPLES, PAPER_CONFIG, ROOT, toy_config
 
 from auvsym.verify.conditions import REPORTED_ONLY
 
@@ -214,7 +213,7 @@ def test_35d_V0_against_the_closed_form_on_the_linear_vehicle(run_cli, write_con
     J(eta(0)) nu(0); e2_dot(0) = J^-1 (k1 e1_dot + eta_d_ddot) - nu_dot(0); r = e2_dot +
     alpha e2. N(0) = N_d(0) = f_d_dot(0) = M eta_d^(3)(0) + D eta_d_ddot(0) (J(eta_d) = I: the
     trajectory is a surge), N_B(0) = 0 (W_hat(0) = 0)."""
-    cfg = yaml.safe_load((ROOT / "examples" / "linear_hold.yaml").read_text())
+    cfg = yaml.safe_load((EXAMPLES["linear_hold"]).read_text())
     vpath = ROOT / "examples" / cfg["vehicle"]
     cfg["vehicle"] = str(vpath)
     if nu0 is not None:

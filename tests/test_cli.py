@@ -4,7 +4,7 @@ import copy
 import json
 
 import pytest
-from conftest import PAPER_CONFIG
+from helpers import PAPER_CONFIG
 
 from auvsym import __version__
 

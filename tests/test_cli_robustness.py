@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from conftest import PAPER_CONFIG, ROOT
+from helpers import PAPER_CONFIG, ROOT
 
 from auvsym import _io
 from auvsym.cli import main as cli_main

@@ -11,7 +11,7 @@ import json
 import numpy as np
 import pytest
 import yaml
-from conftest import ROOT
+from helpers import EXAMPLES
 
 import auvsym
 from auvsym.model import perturb
@@ -181,7 +181,7 @@ def test_perturbed_plants_are_seeded_and_spd():
 def test_saturation_time_on_the_thruster_vehicle():
     """PID's derivative kick at t = 0 saturates the BlueROV2's horizontal thrusters; the time
     is recomputed from tau through the Moore-Penrose inverse of B (identity weights)."""
-    d = yaml.safe_load((ROOT / "examples" / "bluerov2_heavy.yaml").read_text())
+    d = yaml.safe_load((EXAMPLES["bluerov2_heavy"]).read_text())
     d["simulation"]["horizon"] = 2.0
     prob = auvsym.build_problem(d)
     res = cmp.compare(prob, ["pid"], output_dt=0.002)

@@ -9,7 +9,7 @@ import casadi as ca
 import numpy as np
 import pytest
 import yaml
-from conftest import PAPER_CONFIG
+from helpers import PAPER_CONFIG
 
 import auvsym
 from auvsym.control import controller_names

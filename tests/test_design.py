@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from helpers import D_TOY, DATA, EXAMPLES, M_TOY, PAPER_CONFIG
 
 import auvsym
 from auvsym.cli.main import main as cli_main
@@ -29,9 +30,6 @@ from auvsym.verify.bounds import BoundSettings
 from auvsym.verify.conditions import REPORTED_ONLY
 from auvsym.verify.registry import estimate_bounds
 
-DATA = Path(__file__).parent / "data"
-ROOT = Path(__file__).resolve().parents[1]
-M_TOY, D_TOY = 2.0, 3.0
 K1, ALPHA = 1.0, 2.0
 
 
@@ -161,7 +159,7 @@ def test_design_on_the_paper_config_is_blocked_by_the_initial_velocity_error(tmp
     eta_d_ddot(0) - nu_dot(0), M nu_dot(0) = -n(0, eta(0)) (tau(0) = 0). So V(y(0), 0) >=
     ||u||^2 / 2 + min_{c >= 0} (p + c u)^T M (p + c u) / 2, in closed form here (c* = max(0,
     -p^T M u / u^T M u)), and s_req = sqrt(V(y(0), 0) / lambda_U1) is above the pitch limit."""
-    cfg = ROOT / "examples" / "fischer2011.yaml"
+    cfg = PAPER_CONFIG
     out = tmp_path / "d.json"
     code = cli_main(["design", str(cfg), "--write-config", str(tmp_path / "w.yaml"),
                      "--json", str(out), "--quiet"])
@@ -199,7 +197,7 @@ def test_the_shipped_certified_example_holds_with_certainty(tmp_path):
     """examples/linear_hold_certified.yaml is `auvsym design examples/linear_hold.yaml`'s
     answer: check-gains certifies every condition (exit 0, certain), rho included."""
     js = tmp_path / "c.json"
-    cfg = ROOT / "examples" / "linear_hold_certified.yaml"
+    cfg = EXAMPLES["linear_hold_certified"]
     assert cli_main(["check-gains", str(cfg), "--json", str(js), "--quiet"]) == 0
     d = json.loads(js.read_text())
     assert d["verdict"] == "holds" and d["certain"] is True
@@ -231,7 +229,7 @@ def test_the_lower_bound_of_V0_lies_below_V0_at_sampled_gains():
 
     moving = hold_config([0.02, 0.01, 0, 0.1, -0.05, 0.02])
     moving["initial_state"]["nu"] = [0.05, -0.02, 0.01, 0.01, 0.0, -0.02]
-    for cfg in (ROOT / "examples" / "fischer2011.yaml", moving):
+    for cfg in (PAPER_CONFIG, moving):
         problem = auvsym.build_problem(cfg)
         _, rows = s_required_lower_bound(problem)
         row = rows[0]

@@ -12,8 +12,8 @@ import sys
 from pathlib import Path
 
 import pytest
+from helpers import PAPER_CONFIG, ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 _BLOCK = re.compile(r"^```python\n(.*?)^```", re.M | re.S)
 
 
@@ -45,7 +45,7 @@ def test_example_config_comment_quotes_what_info_computes():
     """The paper config's comment on ||z(0)|| is the figure `auvsym info` reports."""
     import auvsym
 
-    text = (ROOT / "examples/fischer2011.yaml").read_text()
+    text = (PAPER_CONFIG).read_text()
     quoted = float(re.search(r"gives \|\|z\(0\)\|\| = ([0-9.]+)", text).group(1))
-    z0 = auvsym.build_problem(ROOT / "examples/fischer2011.yaml").initial_errors()["z_norm"]
+    z0 = auvsym.build_problem(PAPER_CONFIG).initial_errors()["z_norm"]
     assert quoted == float(f"{z0:.4g}")

@@ -3,11 +3,11 @@ thrust box, the feedforward the trajectory set needs, and whether it is attainab
 
 import itertools
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
+from helpers import EXAMPLES, PAPER_CONFIG
 from scipy.optimize import lsq_linear
 
 import auvsym
@@ -23,13 +23,12 @@ from auvsym.verify.actuation import (
     utilisation,
 )
 
-ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = 400
 
 
 def _config(eta_d=("0.5*sin(w*t)", "0", "0", "0", "0", "0"), w=(0.05, 0.1), disturbance=None,
             horizon=60.0):
-    d = yaml.safe_load((ROOT / "examples" / "fischer2011.yaml").read_text())
+    d = yaml.safe_load((PAPER_CONFIG).read_text())
     d["vehicle"] = "bluerov2_heavy"
     d["trajectories"] = [{"name": "surge", "eta_d": list(eta_d), "horizon": horizon,
                           "parameters": {"w": list(w)}}]
@@ -184,12 +183,11 @@ def test_unsolved_wrenches_leave_the_answer_undetermined():
     import copy
 
     import yaml
-    from conftest import ROOT
 
     import auvsym
     from auvsym.verify.actuation import actuator_feasibility
 
-    d = yaml.safe_load((ROOT / "examples/bluerov2_heavy.yaml").read_text())
+    d = yaml.safe_load((EXAMPLES["bluerov2_heavy"]).read_text())
     e = copy.deepcopy(d)
     k = 2.9  # the survey 2.9 times faster: some wrenches beyond the minimum-norm allocation
     e["trajectories"][0]["eta_d"][0:2] = [f"1.5*sin({k}*t/6)", f"1.5*(1 - cos({k}*t/6))"]

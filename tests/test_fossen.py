@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import copy
 from importlib import resources
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
 import pytest
 import yaml
+from helpers import ROOT
 
 from auvsym.errors import ConfigError, ModelError
 from auvsym.model.actuation import ThrusterSet, allocation_matrix_of, thrusters_of
@@ -22,7 +22,6 @@ from auvsym.model.vehicles import load_vehicle, vehicle_from_mapping
 from auvsym.model.vehicles.fossen import FossenVehicle
 from auvsym.model.vehicles.registry import VehicleModel
 
-ROOT = Path(__file__).resolve().parents[1]
 FILE = resources.files("auvsym.model.vehicles") / "data" / "bluerov2_heavy.yaml"
 BASE = yaml.safe_load(FILE.read_text(encoding="utf-8"))
 

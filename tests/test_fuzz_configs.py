@@ -26,7 +26,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from conftest import PAPER_CONFIG
+from helpers import PAPER_CONFIG
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 import pytest
+from helpers import PAPER_CONFIG
 
 import auvsym
 from auvsym.layout import PLANT_STATE, Layout
@@ -54,7 +55,7 @@ def test_pack_refuses_missing_and_wrong_sizes():
 
 
 def test_paper_closed_loop_layouts():
-    pb = auvsym.build_problem("examples/fischer2011.yaml")
+    pb = auvsym.build_problem(PAPER_CONFIG)
     loop = pb.closed_loop()
     sl, pl = loop.state_layout, loop.param_layout
     n2 = pb.controller.hidden

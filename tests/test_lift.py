@@ -2,12 +2,12 @@
 closed-loop r_dot (D11): each against an independent computation."""
 
 import math
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
 import pytest
 import yaml
+from helpers import EXAMPLES, TOY_VEHICLE
 
 from auvsym import build_problem
 from auvsym.model import kinematics as kin
@@ -18,14 +18,12 @@ from auvsym.verify.figures import ALL_TIME
 from auvsym.verify.lift import N_MAX, lift_time, lifts
 from auvsym.verify.sampling import Evaluator
 
-ROOT = Path(__file__).resolve().parents[1]
-
-LINEAR = ROOT / "examples" / "linear_hold.yaml"
+LINEAR = EXAMPLES["linear_hold"]
 
 
 def _config(tmp_path, **changes):
     data = yaml.safe_load(LINEAR.read_text())
-    data["vehicle"] = str(ROOT / "examples" / "vehicles" / "toy_linear.yaml")
+    data["vehicle"] = str(TOY_VEHICLE)
     for key, value in changes.items():
         data[key] = value
     path = tmp_path / "config.yaml"
@@ -179,7 +177,7 @@ def test_zeta3_without_nu_needs_no_r_dot(tmp_path):
 def test_station_all_time_gamma_d_dot_covers_the_audit_value():
     """The audit found ||gamma_d_dot|| = 0.043873 at t = 837.758 s on the station trajectory,
     above the [0, 100] bound 0.04257; the all-time bound covers it (and a dense search)."""
-    problem = build_problem(ROOT / "examples" / "bluerov2_station.yaml")
+    problem = build_problem(EXAMPLES["bluerov2_station"])
     fig = _trajectory_sups(problem).gamma_d["gamma_d_dot"]
     assert fig.t_domain == ALL_TIME and fig.bound >= 0.043873
     traj = problem.trajectories[0]

@@ -4,9 +4,8 @@ examples/linear_hold_certified.yaml (the sign term makes e2 chatter from the fir
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
+from helpers import EXAMPLES
 from scipy.integrate import cumulative_trapezoid
 
 from auvsym.problem import build_problem
@@ -14,8 +13,6 @@ from auvsym.sim import outputs
 from auvsym.sim import validate as val
 from auvsym.sim.integrate import simulate
 from auvsym.verify import check_gains
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def _direct_P(prob, res, series, beta2):
@@ -32,7 +29,7 @@ def _direct_P(prob, res, series, beta2):
 
 
 def test_p_by_parts_matches_a_fine_direct_quadrature_and_v_does_not_rise():
-    prob = build_problem(ROOT / "examples" / "linear_hold_certified.yaml")
+    prob = build_problem(EXAMPLES["linear_hold_certified"])
     chk = check_gains(prob, samples=2000).to_dict()
     assert chk["verdict"] == "holds" and chk["certain"]
     beta2 = chk["choices"]["beta2"]

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import PAPER_CONFIG
 
 from auvsym.sim.montecarlo import (
     Engine,
@@ -19,9 +20,6 @@ from auvsym.sim.montecarlo import (
     ProblemSource,
     problem_for,
 )
-
-ROOT = Path(__file__).resolve().parents[1]
-PAPER = ROOT / "examples" / "fischer2011.yaml"
 
 
 # ---------------------------------------------------------------------- toy system
@@ -122,7 +120,7 @@ def test_kernel_matches_full_simulation():
     """The kernel's statistics equal those of the full simulator's output series."""
     from auvsym.sim import simulate
 
-    src = ProblemSource.of(PAPER)
+    src = ProblemSource.of(PAPER_CONFIG)
     pb = problem_for(src)
     ks = KernelSettings.resolve(pb, horizon=8.0)
     k = Kernel(pb, ks)
@@ -147,7 +145,7 @@ def test_kernel_matches_full_simulation():
 def test_kernel_sampled_mode_matches_simulate():
     from auvsym.sim import simulate
 
-    pb = problem_for(ProblemSource.of(PAPER))
+    pb = problem_for(ProblemSource.of(PAPER_CONFIG))
     ks = KernelSettings.resolve(pb, horizon=1.0, mode="sampled", rate=500.0)
     st = Kernel(pb, ks).run(pb.eta0, pb.nu0)
     ref = simulate(pb, mode="sampled", rate=500.0, horizon=1.0)
@@ -166,7 +164,7 @@ def test_local_cluster_matches_synchronous(tmp_path):
     from auvsym.sim.roa import run_roa
 
     cloudpickle.register_pickle_by_value(sys.modules[__name__])  # workers need not import us
-    src = ProblemSource.of(PAPER)
+    src = ProblemSource.of(PAPER_CONFIG)
     pb = problem_for(src)
     ks = KernelSettings.resolve(pb, horizon=1.0)
     toy = [(3, k) for k in range(40)]

@@ -6,8 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from test_bounds import toy_config
-from test_sim_validate import check_dict
+from helpers import check_dict, toy_config
 
 import auvsym
 from auvsym.cli.check import StageProgress

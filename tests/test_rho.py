@@ -17,15 +17,15 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 import pytest
+from helpers import EXAMPLES
 
 import auvsym
 from auvsym.verify import rho as rh
 from auvsym.verify.bounds import BoundContext, BoundSettings, _Builder, _z_syms
 from auvsym.verify.sampling import Evaluator
 
-ROOT = Path(__file__).resolve().parents[1]
-LINEAR = ROOT / "examples" / "linear_hold_certified.yaml"
-BLUEROV = ROOT / "examples" / "bluerov2_station.yaml"
+LINEAR = EXAMPLES["linear_hold_certified"]
+BLUEROV = EXAMPLES["bluerov2_station"]
 POINTS = 2000
 
 

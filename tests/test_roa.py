@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from helpers import PAPER_CONFIG
 from scipy.stats import binomtest
 
 import auvsym
@@ -21,15 +22,12 @@ from auvsym.sim.montecarlo import ProblemSource, problem_for
 from auvsym.sim.roa import clopper_pearson_lower, direction, radius_map_for
 from auvsym.verify.conditions import initial_y
 
-ROOT = Path(__file__).resolve().parents[1]
-PAPER = ROOT / "examples" / "fischer2011.yaml"
-
 
 def _s_independent(eta0, nu0) -> float:
     """s of (35d) for a problem built from the paper's config with this initial state."""
-    data = yaml.safe_load(PAPER.read_text())
+    data = yaml.safe_load(PAPER_CONFIG.read_text())
     data["initial_state"] = {"eta": [float(v) for v in eta0], "nu": [float(v) for v in nu0]}
-    pb = auvsym.build_problem(cfgmod.from_dict(data, base_dir=PAPER.parent))
+    pb = auvsym.build_problem(cfgmod.from_dict(data, base_dir=PAPER_CONFIG.parent))
     y = initial_y(pb, None, float(pb.gains["beta"].min()), float(pb.gains["alpha"].max()))
     eig = np.linalg.eigvalsh(np.asarray(pb.vehicle.M, float))
     return y["y0_norm"] * math.sqrt(2 * max(eig.max() / 2, 1.0) / min(1.0, eig.min()))
@@ -50,7 +48,7 @@ def test_clopper_pearson_no_runs():
 def test_radius_scaling_matches_initial_y():
     """The produced initial state's s equals the requested radius, recomputed independently on
     a problem built with that initial state; a radius below s at zero error is unreachable."""
-    src = ProblemSource.of(PAPER)
+    src = ProblemSource.of(PAPER_CONFIG)
     pb = problem_for(src)
     rm = radius_map_for(src)
     g = pb.gain_vector
@@ -81,7 +79,7 @@ def test_direction_reproducible():
 def check_json(tmp_path_factory) -> Path:
     """A real `auvsym check-gains --json` of the paper's config (few samples: about 10 s)."""
     path = tmp_path_factory.mktemp("check") / "check.json"
-    assert main(["check-gains", str(PAPER), "--samples", "200", "--multistart", "1",
+    assert main(["check-gains", str(PAPER_CONFIG), "--samples", "200", "--multistart", "1",
                  "--quiet", "--json", str(path)]) == 1  # the paper's gains fail (35)
     return path
 
@@ -89,10 +87,10 @@ def check_json(tmp_path_factory) -> Path:
 def test_roa_cli_end_to_end(tmp_path, capsys, check_json):
     check = check_json
     out = tmp_path / "roa"
-    pb = problem_for(ProblemSource.of(PAPER))
-    floor = radius_map_for(ProblemSource.of(PAPER)).s_floor(pb.gain_vector)
+    pb = problem_for(ProblemSource.of(PAPER_CONFIG))
+    floor = radius_map_for(ProblemSource.of(PAPER_CONFIG)).s_floor(pb.gain_vector)
     radii = [1000.0, 1.0005 * floor, 2500.0]
-    code = main(["roa", str(PAPER), "--samples", "3", "--horizon", "2", "--scheduler",
+    code = main(["roa", str(PAPER_CONFIG), "--samples", "3", "--horizon", "2", "--scheduler",
                  "synchronous", "--radii", ",".join(repr(r) for r in radii), "--seed", "4",
                  "--check-json", str(check), "--quiet", "--out", str(out)])
     assert code == 0
@@ -149,7 +147,7 @@ def test_roa_cli_end_to_end(tmp_path, capsys, check_json):
 
 def test_roa_refuses_check_json_of_another_config(tmp_path, capsys, check_json):
     check = json.loads(check_json.read_text())
-    data = yaml.safe_load(PAPER.read_text())
+    data = yaml.safe_load(PAPER_CONFIG.read_text())
     data["gains"]["ks"] = [5000] * 6
     data["vehicle"] = "nps_auv"
     other = tmp_path / "other.yaml"
@@ -166,11 +164,11 @@ def test_roa_refuses_check_json_of_another_config(tmp_path, capsys, check_json):
 def test_roa_output_path_errors_before_work(tmp_path, capsys):
     blocker = tmp_path / "file"
     blocker.write_text("x")
-    code = main(["roa", str(PAPER), "--samples", "1", "--scheduler", "synchronous",
+    code = main(["roa", str(PAPER_CONFIG), "--samples", "1", "--scheduler", "synchronous",
                  "--out", str(blocker)])
     assert code == 2
     assert "--out" in capsys.readouterr().err
-    code = main(["roa", str(PAPER), "--samples", "1", "--radii", "1,-2", "--out",
+    code = main(["roa", str(PAPER_CONFIG), "--samples", "1", "--radii", "1,-2", "--out",
                  str(tmp_path / "x")])
     assert code == 2
 
@@ -181,14 +179,14 @@ def test_theorem_task_reproduces_simulate_table(tmp_path, check_json):
     from auvsym.sim.montecarlo import KernelSettings
     from auvsym.sim.roa import certified_radius, theorem_task
 
-    src = ProblemSource.of(PAPER)
+    src = ProblemSource.of(PAPER_CONFIG)
     pb = problem_for(src)
     check = json.loads(check_json.read_text())
     assert certified_radius(check) == (None, check["choices"]["region_of_attraction_radius"])
     settings = KernelSettings.resolve(pb, horizon=20.0)
     got = theorem_task((src, settings, check, "test"), (pb.eta0, pb.nu0))
     out = tmp_path / "sim"
-    code = main(["simulate", str(PAPER), "--horizon", "20", "--check-json", str(check_json),
+    code = main(["simulate", str(PAPER_CONFIG), "--horizon", "20", "--check-json", str(check_json),
                  "--quiet", "--out", str(out)])
     summary = json.loads((out / "summary.json").read_text())
     table = summary["theorem_checks"]
@@ -213,7 +211,7 @@ def test_roa_failed_task_exit_3_with_partial_results(tmp_path, capsys, monkeypat
 
     monkeypatch.setattr(roa_mod, "run_at_radius", broken)
     out = tmp_path / "roa"
-    code = main(["roa", str(PAPER), "--samples", "3", "--horizon", "1", "--radii", "2000",
+    code = main(["roa", str(PAPER_CONFIG), "--samples", "3", "--horizon", "1", "--radii", "2000",
                  "--batch", "1", "--scheduler", "synchronous", "--check-json", str(check_json),
                  "--quiet", "--out", str(out)])
     assert code == 3
@@ -245,7 +243,7 @@ def test_contradiction_reported_exit_5(tmp_path, capsys, monkeypatch, check_json
     certified = tmp_path / "certified.json"
     certified.write_text(json.dumps(cert))
     out = tmp_path / "roa"
-    code = main(["roa", str(PAPER), "--samples", "2", "--horizon", "1", "--radii",
+    code = main(["roa", str(PAPER_CONFIG), "--samples", "2", "--horizon", "1", "--radii",
                  "1889,1895", "--scheduler", "synchronous", "--check-json", str(certified),
                  "--quiet", "--out", str(out)])
     assert code == 5

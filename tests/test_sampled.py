@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from helpers import EXAMPLES, ROOT, TOY_VEHICLE
 from scipy.linalg import expm
 
 import auvsym
@@ -23,12 +24,11 @@ from auvsym import config as cfgmod
 from auvsym.sim import simulate
 from auvsym.verify.sampled import fast_mode_limit, rate_needed, sampled_condition
 
-ROOT = Path(__file__).resolve().parents[1]
-LINEAR = ROOT / "examples" / "linear_hold.yaml"
+LINEAR = EXAMPLES["linear_hold"]
 #: a certified config whose sampled-loop condition fails at low rates (5 Hz): the certified
 #: file of 2026-12-15 (k_s = 30.76), kept as test data
 CERTIFIED = ROOT / "tests" / "data" / "linear_hold_ks30_certified.yaml"
-TOY = ROOT / "examples" / "vehicles" / "toy_linear.yaml"
+TOY = TOY_VEHICLE
 
 
 @pytest.fixture(autouse=True)

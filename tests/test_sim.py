@@ -3,7 +3,7 @@
 
 import numpy as np
 import pytest
-from conftest import PAPER_CONFIG
+from helpers import PAPER_CONFIG
 
 import auvsym
 from auvsym.errors import ConfigError

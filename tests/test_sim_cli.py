@@ -4,7 +4,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import PAPER_CONFIG
+from helpers import PAPER_CONFIG
 
 from auvsym.verify.registry import DEFAULT_REGISTRY
 

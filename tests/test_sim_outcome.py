@@ -10,6 +10,7 @@ import json
 
 import pytest
 import yaml
+from helpers import PAPER_CONFIG
 
 
 @pytest.fixture(scope="module")
@@ -17,10 +18,10 @@ def paper_check(tmp_path_factory):
     """The real check-gains JSON of the paper config (exit 1: the conditions fail)."""
     import subprocess
 
-    from conftest import PAPER_CONFIG, _auvsym_cmd
+    from helpers import auvsym_cmd
 
     out = tmp_path_factory.mktemp("check") / "check.json"
-    proc = subprocess.run([*_auvsym_cmd(), "check-gains", str(PAPER_CONFIG), "--json", str(out),
+    proc = subprocess.run([*auvsym_cmd(), "check-gains", str(PAPER_CONFIG), "--json", str(out),
                            "--quiet"], capture_output=True, text=True, timeout=900)
     assert proc.returncode == 1, proc.stderr
     return json.loads(out.read_text())
@@ -39,7 +40,6 @@ def _simulate(run_cli, tmp_path, config, check=None):
 
 
 def test_paper_run_holds_and_exits_0(run_cli, tmp_path, paper_check):
-    from conftest import PAPER_CONFIG
 
     proc, s = _simulate(run_cli, tmp_path, PAPER_CONFIG, paper_check)
     assert proc.returncode == 0, proc.stderr
@@ -52,7 +52,6 @@ def test_certified_bound_exceeded_exits_5_and_estimate_only_warns(run_cli, tmp_p
                                                                   paper_check):
     """A certified figure below what the run realizes is a contradiction (exit 5); the same
     number labelled an estimate is only a warning (an estimate is a lower bound of the sup)."""
-    from conftest import PAPER_CONFIG
 
     bad = copy.deepcopy(paper_check)
     assert bad["bounds"]["zeta2"]["method"] == "bound"

@@ -5,7 +5,7 @@ import copy
 import numpy as np
 import pytest
 import yaml
-from conftest import PAPER_CONFIG
+from helpers import PAPER_CONFIG
 
 import auvsym
 from auvsym.sim import simulate

@@ -1,46 +1,12 @@
 """sim/validate.py: the theorem table against hand-made check-gains results."""
 
-from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import PAPER_CONFIG, check_dict
 
 import auvsym
 from auvsym.sim import outputs, simulate, validate
-
-PAPER_CONFIG = Path(__file__).resolve().parents[1] / "examples" / "fischer2011.yaml"
-
-
-def fig(value, method="estimate", validation=None):
-    return {"value": value, "method": method, "estimate": value if method == "estimate" else None,
-            "bound": value if method == "bound" else None, "validation": validation}
-
-
-def hook(signal, label, statistic="sup_norm", params=None):
-    """A validation hook as check-gains writes it (auvsym.verify.registry.Validation)."""
-    return {"signal": signal, "statistic": statistic, "label": label, "params": params or {}}
-
-
-def check_dict(zeta1=100.0, zeta1_method="bound", verdict="fails", beta2=0.01, certain=True):
-    return {
-        "bounds": {"zeta1": fig(zeta1, zeta1_method, hook("N_d", "sup ||N_d|| <= zeta1")),
-                   "zeta2": fig(1e5, validation=hook("N_B", "sup ||N_B|| <= zeta2")),
-                   "zeta3": fig(1e4, validation=hook("N_d_dot", "sup ||N_d_dot|| <= zeta3")),
-                   "zeta4": fig(1e6, validation=hook("N_B_dot",
-                                                     "||N_B_dot|| - zeta5 ||e2|| <= zeta4",
-                                                     "sup_norm_minus",
-                                                     {"figure": "zeta5", "signal": "e2"})),
-                   "zeta5": fig(1e3),
-                   "rho": {"s": [0.1, 1.0, 10.0], "value": [1e6, 1e6, 2e6],
-                           "method": "estimate",
-                           "validation": hook("N_tilde", "||N_tilde|| / (rho(||z||) ||z||) <= 1",
-                                              "sup_ratio_to_curve", {"argument": "z_norm"})},
-                   "Jbar": fig(1.5), "m_low": fig(10.0, "bound"), "m_high": fig(100.0, "bound")},
-        "conditions": [{"id": "35a", "lhs": 0.3, "rhs": 1.0, "holds": False}],
-        "verdict": verdict,
-        "certain": certain,
-        "choices": {"k_B": 0.25, "beta2": beta2, "lambda1": 0.01},
-    }
 
 
 @pytest.fixture(scope="module")

@@ -17,7 +17,7 @@ import math
 import casadi as ca
 import numpy as np
 import pytest
-from test_bounds import toy_config
+from helpers import toy_config
 
 import auvsym
 from auvsym.control import network as nn

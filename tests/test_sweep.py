@@ -5,18 +5,15 @@ from __future__ import annotations
 
 import csv
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import PAPER_CONFIG
 
 from auvsym.cli.main import main
 from auvsym.errors import ConfigError
 from auvsym.sim.montecarlo import ProblemSource, problem_for
 from auvsym.sim.sweep import grid_points, parse_grid
-
-ROOT = Path(__file__).resolve().parents[1]
-PAPER = ROOT / "examples" / "fischer2011.yaml"
 
 
 def test_parse_grid_and_product():
@@ -34,7 +31,7 @@ def test_sweep_cli_end_to_end(tmp_path, capsys):
     from auvsym.sim import simulate
 
     out = tmp_path / "sw"
-    code = main(["sweep", str(PAPER), "--grid", "ks=2000,4000", "--grid", "beta=0.3",
+    code = main(["sweep", str(PAPER_CONFIG), "--grid", "ks=2000,4000", "--grid", "beta=0.3",
                  "--samples", "2", "--radius", "1900", "--horizon", "2", "--scheduler",
                  "synchronous", "--quiet", "--out", str(out)])
     assert code == 0
@@ -44,7 +41,7 @@ def test_sweep_cli_end_to_end(tmp_path, capsys):
     assert data["grid"] == {"ks": [2000.0, 4000.0], "beta": [0.3]}
     assert [p["gains"] for p in data["points"]] == [{"ks": 2000.0, "beta": 0.3},
                                                     {"ks": 4000.0, "beta": 0.3}]
-    pb = problem_for(ProblemSource.of(PAPER))
+    pb = problem_for(ProblemSource.of(PAPER_CONFIG))
     for p in data["points"]:
         # the full simulator with the same gains (all six entries) from the config's state
         ref = simulate(pb.with_gains(ks=np.full(6, p["gains"]["ks"]),
@@ -70,12 +67,12 @@ def test_sweep_cli_end_to_end(tmp_path, capsys):
 def test_sweep_usage_errors(tmp_path, capsys):
     blocker = tmp_path / "f"
     blocker.write_text("x")
-    assert main(["sweep", str(PAPER), "--grid", "ks=1", "--out", str(blocker)]) == 2
+    assert main(["sweep", str(PAPER_CONFIG), "--grid", "ks=1", "--out", str(blocker)]) == 2
     assert "--out" in capsys.readouterr().err
-    assert main(["sweep", str(PAPER), "--grid", "kq=1", "--scheduler", "synchronous",
+    assert main(["sweep", str(PAPER_CONFIG), "--grid", "kq=1", "--scheduler", "synchronous",
                  "--out", str(tmp_path / "a")]) == 2
     assert "unknown gain" in capsys.readouterr().err
-    assert main(["sweep", str(PAPER), "--grid", "ks=1", "--samples", "3", "--scheduler",
+    assert main(["sweep", str(PAPER_CONFIG), "--grid", "ks=1", "--samples", "3", "--scheduler",
                  "synchronous", "--out", str(tmp_path / "b")]) == 2
 
 
@@ -85,11 +82,11 @@ def test_sweep_check_matches_check_gains(tmp_path):
     import yaml
 
     out = tmp_path / "sw"
-    assert main(["sweep", str(PAPER), "--grid", "ks=5000", "--horizon", "1", "--check",
+    assert main(["sweep", str(PAPER_CONFIG), "--grid", "ks=5000", "--horizon", "1", "--check",
                  "--check-samples", "200", "--scheduler", "synchronous", "--quiet",
                  "--out", str(out)]) == 0
     data = json.loads((out / "sweep.json").read_text())
-    cfg = yaml.safe_load(PAPER.read_text())
+    cfg = yaml.safe_load(PAPER_CONFIG.read_text())
     cfg["gains"]["ks"] = [5000.0] * 6
     cfg["vehicle"] = "nps_auv"
     path = tmp_path / "c.yaml"

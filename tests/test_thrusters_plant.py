@@ -9,6 +9,7 @@ import copy
 import casadi as ca
 import numpy as np
 import pytest
+from helpers import EXAMPLES
 
 import auvsym
 from auvsym.errors import ConfigError
@@ -118,9 +119,8 @@ def test_rov_example_simulates_inside_the_thrust_limits(run_cli, tmp_path):
     """`auvsym simulate examples/bluerov2_heavy.yaml` converges with no thruster saturated."""
     import json
 
-    from conftest import ROOT
 
-    proc = run_cli("simulate", ROOT / "examples/bluerov2_heavy.yaml", "--out", tmp_path,
+    proc = run_cli("simulate", EXAMPLES["bluerov2_heavy"], "--out", tmp_path,
                    "--no-validate", "--quiet")
     assert proc.returncode == 0, proc.stderr
     s = json.loads((tmp_path / "summary.json").read_text())
@@ -134,9 +134,8 @@ def test_rov_example_simulates_inside_the_thrust_limits(run_cli, tmp_path):
 def test_rov_example_check_gains_and_simulate_hold(run_cli, tmp_path):
     """The whole job on the BlueROV2 example: check-gains (certain FAIL, exit 1) and simulate
     with its result (every applicable check held, exit 0)."""
-    from conftest import ROOT
 
-    cfg = ROOT / "examples/bluerov2_heavy.yaml"
+    cfg = EXAMPLES["bluerov2_heavy"]
     cg = run_cli("check-gains", cfg, "--json", tmp_path / "cg.json", "--quiet")
     assert cg.returncode == 1, cg.stderr
     sim = run_cli("simulate", cfg, "--out", tmp_path / "run", "--check-json",

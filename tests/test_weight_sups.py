@@ -7,9 +7,8 @@ import math
 
 import numpy as np
 import pytest
-from conftest import PAPER_CONFIG, ROOT
+from helpers import EXAMPLES, PAPER_CONFIG, toy_config
 from scipy.optimize import minimize
-from test_bounds import toy_config
 
 import auvsym
 from auvsym.verify import bounds as bd
@@ -17,7 +16,7 @@ from auvsym.verify.bounds import BoundContext, BoundSettings
 from auvsym.verify.registry import DEFAULT_REGISTRY
 from auvsym.verify.sampling import Evaluator
 
-BLUEROV_CONFIG = ROOT / "examples" / "bluerov2_heavy.yaml"
+BLUEROV_CONFIG = EXAMPLES["bluerov2_heavy"]
 NB_STAGE = "zeta2, zeta4, zeta5"
 NAMES = ("zeta2", "zeta4", "zeta5")
 SAMPLES = 2000
