@@ -22,6 +22,7 @@ from auvsym.control.rise_nn import GAINS
 from auvsym.errors import CodegenError, ConfigError
 from auvsym.export import embedded
 from auvsym.model import actuation as act
+from auvsym.sim.reference_numpy import NumpyClosedLoop, _J_inv
 
 CC = find_compiler()
 
@@ -92,7 +93,38 @@ def _undefined(folder) -> set[str]:
 
 
 # ----------------------------------------------------------------------------- no compiler
-def test_c_functions_match_the_step_function(problem):
+def _numpy_step(ref, eta, nu, jet, x_c, e2_0, dt):
+    """One sample of the discrete RISE-NN controller in plain numpy, written from the paper's
+    (5), (8), (18)-(23) and the docstring of ``RiseNN.step`` (isotropic gains: the unprojected
+    explicit Euler step, then the radial projection onto ||W||_F^2 <= W_B, ||V||_F^2 <= V_B),
+    with the constants of the independent numpy closed loop ``ref`` (sim/reference_numpy.py).
+    Returns (tau, x_c_next, e1, e2)."""
+    n2, nW, nV = ref.n2, ref.nW, ref.nV
+    Wh = x_c[:nW].reshape(6, n2 + 1).T
+    Vh = x_c[nW:nW + nV].reshape(n2, 19).T
+    v = x_c[nW + nV:]
+    e1 = jet[:, 0] - eta
+    e2 = _J_inv(eta) @ (ref.k1 * e1 + jet[:, 1]) - nu
+    gam = np.concatenate([[1.0], jet[:, 0], jet[:, 1], jet[:, 2]])
+    gam_dot = np.concatenate([[0.0], jet[:, 1], jet[:, 2], jet[:, 3]])
+    s = 1.0 / (1.0 + np.exp(-(Vh.T @ gam)))
+    sp = np.vstack([np.zeros((1, n2)), np.diag(s * (1 - s))])
+    tau = Wh.T @ np.concatenate([[1.0], s]) + (ref.ks + 1) * (e2 - e2_0) + v
+    W = Wh + dt * ref.G1 @ np.outer(sp @ (Vh.T @ gam_dot), e2)
+    V = Vh + dt * ref.G2 @ np.outer(gam_dot, sp.T @ Wh @ e2)
+    v_next = v + dt * ((ref.ks + 1) * ref.alpha * e2 + ref.beta * np.sign(e2))
+
+    def radial(theta, bound):
+        n = np.sum(theta**2)
+        return theta * np.sqrt(bound / n) if n > bound else theta
+
+    x_next = np.concatenate([radial(W, ref.W_B).T.ravel(), radial(V, ref.V_B).T.ravel(), v_next])
+    return tau, x_next, e1, e2
+
+
+def test_c_functions_match_an_independent_numpy_step(problem):
+    """The exported step and e2(0) against a numpy re-implementation (not the CasADi step
+    they are built from); weights far outside their balls so the projection acts."""
     step, init = embedded.c_functions(problem, 500.0)
     assert step.name_in() == ["eta", "nu", "eta_d", "eta_d_dot", "eta_d_ddot", "eta_d_dddot",
                               "x_c", "e2_0", "k1", "ks", "alpha", "beta"]
@@ -100,23 +132,34 @@ def test_c_functions_match_the_step_function(problem):
     assert init.name_in() == ["eta", "nu", "eta_d", "eta_d_dot", "k1"]
     assert init.name_out() == ["e2_0"]
     ctrl = problem.controller
-    ref = ctrl.step(1 / 500.0)
+    assert ctrl.isotropic_gains  # the rule _numpy_step writes out
+    ref = NumpyClosedLoop(problem)
     rng = np.random.default_rng(1)
     eta = np.array([0.1, 1.9, 0.05, 0.02, -0.03, 0.2])
     nu = rng.normal(0, 0.1, 6)
     jet = np.asarray(problem.trajectories[0].jet_function(3.0, []))
-    x_c = ctrl.pack_state(rng.normal(0, 1, (6, 6)), problem.V_hat0, rng.normal(0, 1, 6))
-    e2_0 = problem.e2_0(0)
-    p_c = ctrl.param_layout.pack(problem.gains, e2_0=e2_0)
-    want = ref(eta, nu, jet, x_c, p_c)
-    got = step(eta, nu, *[jet[:, k] for k in range(4)], x_c, e2_0,
-               *[problem.gains[n] for n in GAINS.names])
-    for w, h in zip(want, got, strict=True):
-        np.testing.assert_array_equal(np.asarray(h), np.asarray(w))
+    W0, V0 = rng.normal(0, 1, (6, 6)), rng.normal(0, 1, problem.V_hat0.shape)
+    v0, e2_0 = rng.normal(0, 1, 6), rng.normal(0, 0.1, 6)
+    gains = [problem.gains[n] for n in GAINS.names]
+    # inside the weight balls, then both scaled to twice their bound (the projection acts)
+    for scale_W, scale_V in ((1.0, 1.0), (np.sqrt(2 * ctrl.W_B / np.sum(W0**2)),
+                                          np.sqrt(2 * ctrl.V_B / np.sum(V0**2)))):
+        x_c = ctrl.pack_state(scale_W * W0, scale_V * V0, v0)
+        got = step(eta, nu, *[jet[:, k] for k in range(4)], x_c, e2_0, *gains)
+        want = _numpy_step(ref, eta, nu, jet, x_c, e2_0, 1 / 500.0)
+        for name, w, h in zip(["tau", "x_c_next", "e1", "e2"], want, got, strict=True):
+            np.testing.assert_allclose(np.asarray(h).ravel(), w, rtol=1e-10,
+                                       atol=1e-12 * max(1.0, np.abs(w).max()), err_msg=name)
+    # the radially projected weights of the second case sit on their balls
+    x_next = np.asarray(got[1]).ravel()
+    assert np.sum(x_next[:ref.nW] ** 2) == pytest.approx(ctrl.W_B, rel=1e-9)
+    assert np.sum(x_next[ref.nW:ref.nW + ref.nV] ** 2) == pytest.approx(ctrl.V_B, rel=1e-9)
+    # e2(0) = J(eta0)^-1 (k1 e1(0) + eta_d_dot(0)) - nu0 (19), by hand
     x0 = problem.initial_state()
     jet0 = np.asarray(problem.trajectories[0].jet_function(0.0, []))
     e2 = np.asarray(init(x0[:6], x0[6:12], jet0[:, 0], jet0[:, 1], problem.gains["k1"])).ravel()
-    np.testing.assert_allclose(e2, problem.e2_0(0), rtol=0, atol=1e-15)
+    by_hand = _J_inv(x0[:6]) @ (ref.k1 * (jet0[:, 0] - x0[:6]) + jet0[:, 1]) - x0[6:12]
+    np.testing.assert_allclose(e2, by_hand, rtol=1e-12, atol=1e-14)
 
 
 def test_c_signature_follows_the_layouts(problem):
@@ -171,14 +214,18 @@ def test_vectors_come_from_the_python_controller(problem, short_vectors):
     assert v.n_samples == 200 and v.records.shape == (200, 54) and v.every == 200
     np.testing.assert_array_equal(v.x_c0, problem.initial_state()[12:])
     np.testing.assert_allclose(v.e2_0, problem.e2_0(0), atol=1e-15)
-    # replay sample 0 through the controller's step by hand
-    step = problem.controller.step(1e-3)
-    r = v.records[0]
-    jet = np.column_stack([r[12:18], r[18:24], r[24:30], r[30:36], np.zeros(6)])
-    p_c = problem.controller.param_layout.pack(problem.gains, e2_0=v.e2_0)
-    tau, x_next, e1, e2 = step(r[0:6], r[6:12], jet, v.x_c0, p_c)
-    np.testing.assert_array_equal(np.asarray(tau).ravel(), v.field("tau")[0])
-    np.testing.assert_array_equal(np.asarray(e2).ravel(), v.field("e2")[0])
+    # replay every sample through the independent numpy step from x_c(0): the recorded tau,
+    # e1, e2 are the controller's outputs for the recorded inputs
+    ref = NumpyClosedLoop(problem)
+    x_c = v.x_c0
+    for k, r in enumerate(v.records):
+        jet = np.column_stack([r[12:18], r[18:24], r[24:30], r[30:36]])
+        tau, x_c, e1, e2 = _numpy_step(ref, r[0:6], r[6:12], jet, x_c, v.e2_0, 1e-3)
+        for name, w in (("tau", tau), ("e1", e1), ("e2", e2)):
+            np.testing.assert_allclose(v.field(name)[k], w, rtol=1e-9,
+                                       atol=1e-11 * max(1.0, np.abs(w).max()),
+                                       err_msg=f"{name} at sample {k}")
+    assert not np.allclose(v.field("tau")[0], v.field("tau")[-1])
     # the recorded eta follows the helix (the closed loop tracks)
     assert np.max(np.abs(v.field("eta") - v.field("eta_d"))) < 0.05
 

@@ -8,6 +8,7 @@ from helpers import PAPER_CONFIG
 import auvsym
 from auvsym.errors import ConfigError
 from auvsym.sim import ClosedLoop, simulate
+from auvsym.sim.reference_numpy import NumpyClosedLoop
 from auvsym.sim.validate import E1_THRESHOLD, FINAL_WINDOW
 
 
@@ -29,17 +30,24 @@ def _e1(problem, res):
 
 
 def test_closed_loop_forms_agree_at_a_point(problem):
-    """The IDAS residual vanishes at z = nu_dot of the ODE; the ODE is the problem's."""
+    """The ODE equals the independent numpy closed loop (sim/reference_numpy.py, every formula
+    rewritten, the paper's disturbance included); the IDAS residual vanishes at z = nu_dot of
+    that numpy ODE and its differential part is the same right-hand side."""
     cl = ClosedLoop(problem)
     assert cl.n_x == 149
+    ref = NumpyClosedLoop(problem)
     rng = np.random.default_rng(1)
     x = cl.x0 + 0.01 * rng.standard_normal(cl.n_x)
+    want = ref.rhs(0.7, x)
     ode = np.asarray(cl.ode(0.7, x, cl.p)).ravel()
-    ref = np.asarray(problem.closed_loop_function(0)(0.7, x, cl.p)[0]).ravel()
-    np.testing.assert_array_equal(ode, ref)
-    dae_ode, alg = cl.dae(0.7, x, ode[6:12], cl.p)
+    np.testing.assert_allclose(ode, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
+    dae_ode, alg = cl.dae(0.7, x, want[6:12], cl.p)
     np.testing.assert_allclose(np.asarray(alg).ravel(), 0, atol=1e-9)
-    np.testing.assert_allclose(np.asarray(dae_ode).ravel(), ode, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(dae_ode).ravel(), want, rtol=1e-9,
+                               atol=1e-9 * np.abs(want).max())
+    # a wrong nu_dot leaves a residual: the algebraic part does check z
+    _, alg_off = cl.dae(0.7, x, want[6:12] + 1e-3, cl.p)
+    assert np.abs(np.asarray(alg_off)).max() > 1e-6
 
 
 @pytest.mark.needs_cc
