@@ -32,6 +32,8 @@ from auvsym.model.actuation import (
 )
 from auvsym.model.vehicles import load_vehicle
 
+pytestmark = pytest.mark.unit
+
 ROV = load_vehicle("bluerov2_heavy")
 T = ROV.thrusters
 B = ROV.allocation_matrix

@@ -31,6 +31,8 @@ import pytest
 import yaml
 from helpers import EXAMPLES, TOY_VEHICLE
 
+pytestmark = pytest.mark.e2e
+
 AUVSYM = [str(Path(sys.executable).parent / "auvsym")]
 
 

@@ -16,6 +16,8 @@ from helpers import A_TOY, D_TOY, M_TOY, PAPER_CONFIG, W_TOY, toy_config
 import auvsym
 from auvsym.verify import BoundSettings, estimate_bounds
 
+pytestmark = pytest.mark.integration
+
 
 def exact_toy():
     s = math.sqrt(M_TOY**2 * W_TOY**2 + D_TOY**2)

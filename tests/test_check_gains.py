@@ -11,6 +11,8 @@ from helpers import EXAMPLES, PAPER_CONFIG, ROOT, toy_config
 
 from auvsym.verify.conditions import REPORTED_ONLY
 
+pytestmark = pytest.mark.e2e
+
 FIGS = ("zeta1", "zeta2", "zeta3", "zeta4", "zeta5")
 IDS = {"35a", "35b", "35c", "35c_printed", "35d_V0", "35d_set_S"}
 #: check-gains on examples/fischer2011.yaml before the V(0) test was added (commit 1814120,

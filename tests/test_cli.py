@@ -8,6 +8,8 @@ from helpers import PAPER_CONFIG
 
 from auvsym import __version__
 
+pytestmark = pytest.mark.e2e
+
 
 def test_version(run_cli):
     res = run_cli("--version")

@@ -31,6 +31,8 @@ from auvsym.errors import (
     UsageError,
 )
 
+pytestmark = pytest.mark.e2e
+
 
 def run_main(*args):
     """``auvsym ARGS`` in this process: (exit status, stdout, stderr)."""

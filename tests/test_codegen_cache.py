@@ -11,6 +11,8 @@ import pytest
 from auvsym._casadi import compile_cache as codegen
 from auvsym.errors import CodegenError
 
+pytestmark = pytest.mark.integration
+
 
 def _fn(expr_kind="sin", name="tiny"):
     x = ca.SX.sym("x", 3)

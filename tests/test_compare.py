@@ -18,6 +18,8 @@ from auvsym.model import perturb
 from auvsym.model.vehicles import load_vehicle
 from auvsym.sim import compare as cmp
 
+pytestmark = pytest.mark.e2e
+
 
 def _short(paper_config_dict, horizon=20.0, **sim):
     d = copy.deepcopy(paper_config_dict)

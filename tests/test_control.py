@@ -18,6 +18,8 @@ from auvsym.errors import ConfigError
 from auvsym.model import kinematics as kin
 from auvsym.sim import simulate
 
+pytestmark = pytest.mark.e2e
+
 KP = [2000, 2000, 2000, 4000, 4000, 4000]
 KD = [4000] * 6
 

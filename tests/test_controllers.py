@@ -26,6 +26,8 @@ from auvsym.model import kinematics as kin
 from auvsym.model.vehicles import load_vehicle
 from auvsym.sim import simulate
 
+pytestmark = pytest.mark.integration
+
 RNG = np.random.default_rng(7)
 GAINS = {"k1": [1, 1, 0.5, 3, 3, 5], "ks": [4000, 4000, 7000, 8000, 8000, 7000],
          "alpha": [0.2, 0.2, 0.1, 0.1, 0.1, 0.2], "beta": [0.3, 0.3, 0.3, 0.3, 0.3, 0.1]}

@@ -30,6 +30,8 @@ from auvsym.verify.bounds import BoundSettings
 from auvsym.verify.conditions import REPORTED_ONLY
 from auvsym.verify.registry import estimate_bounds
 
+pytestmark = pytest.mark.e2e
+
 K1, ALPHA = 1.0, 2.0
 
 

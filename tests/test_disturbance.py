@@ -15,6 +15,8 @@ from auvsym.model.disturbance import (
     make_noise,
 )
 
+pytestmark = pytest.mark.unit
+
 
 def nu_path(t):
     """A smooth body-velocity path nu(t) and its first two derivatives, each shape (6,)."""

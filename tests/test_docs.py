@@ -14,6 +14,8 @@ from pathlib import Path
 import pytest
 from helpers import PAPER_CONFIG, ROOT
 
+pytestmark = pytest.mark.e2e
+
 _BLOCK = re.compile(r"^```python\n(.*?)^```", re.M | re.S)
 
 

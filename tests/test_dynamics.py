@@ -20,6 +20,8 @@ from auvsym.errors import ConfigError
 from auvsym.model.vehicles import form_names, load_vehicle, vehicle_form
 from auvsym.model.vehicles.coefficients import Vehicle, VehicleData
 
+pytestmark = pytest.mark.unit
+
 BUILTIN = resources.files("auvsym.model.vehicles") / "data" / "nps_auv.yaml"
 
 # Check values of docs/vehicles/nps_auv.md, to the printed digits.

@@ -24,6 +24,8 @@ from auvsym.export import embedded
 from auvsym.model import actuation as act
 from auvsym.sim.reference_numpy import NumpyClosedLoop, _J_inv
 
+pytestmark = pytest.mark.e2e
+
 CC = find_compiler()
 
 

@@ -20,6 +20,8 @@ from auvsym.model.trajectory import Trajectory
 from auvsym.model.vehicles import load_vehicle
 from auvsym.plant import Plant
 
+pytestmark = pytest.mark.integration
+
 # A trajectory with moving angles, so J, J_inv_dot and the body velocity all vary.
 WOBBLE = ["2*sin(t/10)", "2*cos(t/10)", "t/20", "0.3*sin(t/5)", "0.2*cos(t/7)",
           "-t/10 + 0.1*sin(t/3)"]

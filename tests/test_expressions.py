@@ -15,6 +15,8 @@ import auvsym.model.expressions as expressions
 from auvsym.errors import ConfigError
 from auvsym.model.expressions import parse_expression, to_casadi
 
+pytestmark = pytest.mark.unit
+
 T = sympy.Symbol("t", real=True)
 R = sympy.Symbol("R", real=True)
 OMEGA = sympy.Symbol("omega", real=True)

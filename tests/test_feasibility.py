@@ -23,6 +23,8 @@ from auvsym.verify.actuation import (
     utilisation,
 )
 
+pytestmark = pytest.mark.integration
+
 SAMPLES = 400
 
 

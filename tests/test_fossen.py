@@ -22,6 +22,8 @@ from auvsym.model.vehicles import load_vehicle, vehicle_from_mapping
 from auvsym.model.vehicles.fossen import FossenVehicle
 from auvsym.model.vehicles.registry import VehicleModel
 
+pytestmark = pytest.mark.unit
+
 FILE = resources.files("auvsym.model.vehicles") / "data" / "bluerov2_heavy.yaml"
 BASE = yaml.safe_load(FILE.read_text(encoding="utf-8"))
 

@@ -32,6 +32,8 @@ from hypothesis import strategies as st
 
 from auvsym.cli.main import main
 
+pytestmark = pytest.mark.e2e
+
 BASE = yaml.safe_load(PAPER_CONFIG.read_text())
 
 #: Tallies of the runs of this session (printed by the slow tests: the counts in the report).

@@ -15,6 +15,8 @@ from auvsym.model import kinematics as kin
 from auvsym.verify.branch_and_bound import BBResult, enclose, maximize_norm, norm_upper
 from auvsym.verify.interval import IntervalFunction
 
+pytestmark = pytest.mark.unit
+
 _X = ca.SX.sym("x")
 _Y = ca.SX.sym("y")
 

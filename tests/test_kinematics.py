@@ -13,6 +13,8 @@ from reference_sympy import sym_J, sym_J2, sym_J2_inv, sym_J_inv, sym_J_inv_dot,
 from auvsym.errors import SingularityError
 from auvsym.model import kinematics as kin
 
+pytestmark = pytest.mark.unit
+
 angle = st.floats(min_value=-np.pi, max_value=np.pi, allow_nan=False)
 pitch = st.floats(min_value=-1.45, max_value=1.45, allow_nan=False)
 position = st.floats(min_value=-100.0, max_value=100.0, allow_nan=False)

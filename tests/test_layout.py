@@ -11,6 +11,8 @@ from helpers import PAPER_CONFIG
 import auvsym
 from auvsym.layout import PLANT_STATE, Layout
 
+pytestmark = pytest.mark.integration
+
 
 def test_pack_and_get_agree_with_casadi_vec_and_reshape():
     lay = Layout("t", [("a", 3), ("B", (4, 2)), ("c", 1)])

@@ -18,6 +18,8 @@ from auvsym.verify.figures import ALL_TIME
 from auvsym.verify.lift import N_MAX, lift_time, lifts
 from auvsym.verify.sampling import Evaluator
 
+pytestmark = pytest.mark.integration
+
 LINEAR = EXAMPLES["linear_hold"]
 
 

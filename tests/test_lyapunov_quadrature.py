@@ -5,6 +5,7 @@ examples/linear_hold_certified.yaml (the sign term makes e2 chatter from the fir
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from helpers import EXAMPLES
 from scipy.integrate import cumulative_trapezoid
 
@@ -13,6 +14,8 @@ from auvsym.sim import outputs
 from auvsym.sim import validate as val
 from auvsym.sim.integrate import simulate
 from auvsym.verify import check_gains
+
+pytestmark = pytest.mark.integration
 
 
 def _direct_P(prob, res, series, beta2):

@@ -21,6 +21,8 @@ from auvsym.sim.montecarlo import (
     problem_for,
 )
 
+pytestmark = pytest.mark.integration
+
 
 # ---------------------------------------------------------------------- toy system
 def toy_converges(x0: float, horizon: float = 12.0, dt: float = 1e-3) -> bool:

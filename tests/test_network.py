@@ -2,11 +2,14 @@
 
 import casadi as ca
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from auvsym.control import network as nn
+
+pytestmark = pytest.mark.unit
 
 N2 = 5
 

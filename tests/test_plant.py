@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
+import pytest
 from scipy.integrate import solve_ivp
 
 from auvsym.model import kinematics as kin
 from auvsym.model.disturbance import Disturbance
 from auvsym.model.vehicles import load_vehicle
 from auvsym.plant import Plant
+
+pytestmark = pytest.mark.integration
 
 
 def _plant():

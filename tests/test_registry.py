@@ -24,6 +24,8 @@ from auvsym.verify import (
 )
 from auvsym.verify import report as rep
 
+pytestmark = pytest.mark.e2e
+
 QUICK = {"samples": 300, "multistart": 1, "certify": False}
 
 

@@ -24,6 +24,8 @@ from auvsym.verify import rho as rh
 from auvsym.verify.bounds import BoundContext, BoundSettings, _Builder, _z_syms
 from auvsym.verify.sampling import Evaluator
 
+pytestmark = pytest.mark.integration
+
 LINEAR = EXAMPLES["linear_hold_certified"]
 BLUEROV = EXAMPLES["bluerov2_station"]
 POINTS = 2000

@@ -22,6 +22,8 @@ from auvsym.sim.montecarlo import ProblemSource, problem_for
 from auvsym.sim.roa import clopper_pearson_lower, direction, radius_map_for
 from auvsym.verify.conditions import initial_y
 
+pytestmark = pytest.mark.e2e
+
 
 def _s_independent(eta0, nu0) -> float:
     """s of (35d) for a problem built from the paper's config with this initial state."""

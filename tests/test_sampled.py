@@ -24,6 +24,8 @@ from auvsym import config as cfgmod
 from auvsym.sim import simulate
 from auvsym.verify.sampled import fast_mode_limit, rate_needed, sampled_condition
 
+pytestmark = pytest.mark.e2e
+
 LINEAR = EXAMPLES["linear_hold"]
 #: a certified config whose sampled-loop condition fails at low rates (5 Hz): the certified
 #: file of 2026-12-15 (k_s = 30.76), kept as test data

@@ -11,6 +11,8 @@ from auvsym.sim import ClosedLoop, simulate
 from auvsym.sim.reference_numpy import NumpyClosedLoop
 from auvsym.sim.validate import E1_THRESHOLD, FINAL_WINDOW
 
+pytestmark = pytest.mark.integration
+
 
 @pytest.fixture(scope="module", autouse=True)
 def _cache(tmp_path_factory):

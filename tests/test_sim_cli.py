@@ -8,6 +8,8 @@ from helpers import PAPER_CONFIG
 
 from auvsym.verify.registry import DEFAULT_REGISTRY
 
+pytestmark = pytest.mark.e2e
+
 
 def _hook(key):
     v = DEFAULT_REGISTRY[key].validation

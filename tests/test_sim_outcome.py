@@ -12,6 +12,8 @@ import pytest
 import yaml
 from helpers import PAPER_CONFIG
 
+pytestmark = pytest.mark.e2e
+
 
 @pytest.fixture(scope="module")
 def paper_check(tmp_path_factory):

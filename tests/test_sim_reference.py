@@ -11,6 +11,8 @@ import auvsym
 from auvsym.sim import simulate
 from auvsym.sim.reference_numpy import NumpyClosedLoop, solve_reference
 
+pytestmark = pytest.mark.integration
+
 
 @pytest.fixture(scope="module")
 def problem_no_disturbance():

@@ -8,6 +8,8 @@ from helpers import PAPER_CONFIG, check_dict
 import auvsym
 from auvsym.sim import outputs, simulate, validate
 
+pytestmark = pytest.mark.integration
+
 
 @pytest.fixture(scope="module")
 def run():

@@ -26,6 +26,8 @@ from auvsym.verify import BoundSettings, Figure, check, estimate_bounds
 from auvsym.verify import bounds as bd
 from auvsym.verify import interval as iv
 
+pytestmark = pytest.mark.integration
+
 T0, WIDTH = 13.37, 0.01  # the spike: a Gaussian bump of width 0.01 s at t = 13.37 s
 BUMP = f"exp(-((t-{T0})/{WIDTH})**2)"
 # few samples, no compilation: the sampler misses the spike (checked below)

@@ -15,6 +15,8 @@ from auvsym.errors import ConfigError
 from auvsym.sim.montecarlo import ProblemSource, problem_for
 from auvsym.sim.sweep import grid_points, parse_grid
 
+pytestmark = pytest.mark.e2e
+
 
 def test_parse_grid_and_product():
     grid = parse_grid(["ks=100,1000", "alpha=1,2,3"])

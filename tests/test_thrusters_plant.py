@@ -18,6 +18,8 @@ from auvsym.model.vehicles import load_vehicle
 from auvsym.plant import Plant
 from auvsym.sim import outputs, simulate
 
+pytestmark = pytest.mark.e2e
+
 ROV_GAINS = {"k1": [2] * 6, "ks": [500, 500, 500, 50, 50, 50], "alpha": [2] * 6,
              "beta": [2, 2, 2, 0.2, 0.2, 0.2]}
 

@@ -10,6 +10,8 @@ import sympy
 from auvsym.errors import ConfigError
 from auvsym.model.trajectory import JET_ORDER, Trajectory, TrajectorySet, paper_helix
 
+pytestmark = pytest.mark.unit
+
 
 def helix_closed_form(t):
     """Jet of (46) by hand, shape (len(t), 6, 5)."""

@@ -13,6 +13,8 @@ import yaml
 from auvsym.errors import AuvsymError, ConfigError, ModelError
 from auvsym.model.vehicles import list_builtin_vehicles, load_vehicle, vehicle_from_mapping
 
+pytestmark = pytest.mark.unit
+
 BUILTIN = resources.files("auvsym.model.vehicles") / "data" / "nps_auv.yaml"
 BASE = yaml.safe_load(BUILTIN.read_text(encoding="utf-8"))
 

@@ -16,6 +16,8 @@ from auvsym.verify.bounds import BoundContext, BoundSettings
 from auvsym.verify.registry import DEFAULT_REGISTRY
 from auvsym.verify.sampling import Evaluator
 
+pytestmark = pytest.mark.integration
+
 BLUEROV_CONFIG = EXAMPLES["bluerov2_heavy"]
 NB_STAGE = "zeta2, zeta4, zeta5"
 NAMES = ("zeta2", "zeta4", "zeta5")
