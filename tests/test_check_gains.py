@@ -112,6 +112,7 @@ def test_paper_config_quick(run_cli, tmp_path):
     assert run_cli("info", out).returncode == 0
 
 
+@pytest.mark.slow
 def test_suggested_gains_hold(run_cli, write_config, tmp_path):
     """--write-config on a toy where the suggestion is feasible: the written config (parent
     folder created, a relative vehicle path rewritten) loads, and passes check-gains."""

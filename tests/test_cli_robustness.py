@@ -477,6 +477,7 @@ def test_a_check_without_hash_is_used_with_a_warning(monkeypatch, tmp_path):
     assert code == 3 and "records no config hash" in err, err
 
 
+@pytest.mark.slow
 def test_check_gains_records_the_hash_and_simulate_refuses_it_after_k1_doubles(
         tmp_path, paper_config_dict, write_config):
     """The scenario of the reliability issue, end to end."""

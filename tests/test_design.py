@@ -77,6 +77,7 @@ def test_rho_bound_and_estimate_approach_the_closed_form_at_small_radii():
     assert np.all(np.diff(curve.bound) >= 0) and np.all(curve.estimate <= curve.bound)
 
 
+@pytest.mark.slow
 def test_rho_bound_lies_above_the_attained_ratio_on_a_moving_trajectory():
     """A trajectory with NN terms (g1 > 0): the bound is at least every ratio we can attain,
     checked on fresh random points of the ball (not the estimator's own samples)."""
@@ -130,6 +131,7 @@ def test_design_proves_infeasibility_with_the_closed_form_lower_bound(tmp_path):
     assert not (tmp_path / "w.yaml").exists()
 
 
+@pytest.mark.slow
 def test_design_finds_a_config_that_check_gains_certifies(tmp_path):
     eta0 = [0.002, 0, 0, 0, 0, 0]
     cfg = write(tmp_path, hold_config(eta0))

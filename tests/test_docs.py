@@ -23,7 +23,13 @@ def python_blocks(path: Path) -> list[str]:
     return _BLOCK.findall(path.read_text(encoding="utf-8"))
 
 
-@pytest.mark.parametrize("doc", ["README.md", "docs/architecture.md"])
+#: what a document's blocks must print, beyond running (docs/architecture.md: the two worked
+#: examples say their closed loop ran and converged)
+PRINTS = {"README.md": [], "docs/architecture.md": ["PID: success True", "box: success True"]}
+
+
+@pytest.mark.parametrize("doc", [pytest.param("README.md", marks=pytest.mark.slow),
+                                 "docs/architecture.md"])
 def test_code_blocks_run(doc, tmp_path):
     blocks = python_blocks(ROOT / doc)
     assert blocks, f"{doc} has no python block"
@@ -32,15 +38,8 @@ def test_code_blocks_run(doc, tmp_path):
     proc = subprocess.run([sys.executable, str(script)], cwd=ROOT, capture_output=True,
                           text=True, timeout=600)
     assert proc.returncode == 0, f"{doc}:\n{proc.stdout}\n{proc.stderr}"
-
-
-def test_architecture_examples_say_what_they_did(tmp_path):
-    """The two worked examples print their outcome (a closed loop that ran and converged)."""
-    script = tmp_path / "arch.py"
-    script.write_text("\n\n".join(python_blocks(ROOT / "docs/architecture.md")))
-    out = subprocess.run([sys.executable, str(script)], cwd=ROOT, capture_output=True,
-                         text=True, timeout=600).stdout
-    assert "PID: success True" in out and "box: success True" in out
+    for line in PRINTS[doc]:
+        assert line in proc.stdout, f"{doc} did not print {line!r}:\n{proc.stdout}"
 
 
 def test_example_config_comment_quotes_what_info_computes():

@@ -405,6 +405,7 @@ def test_double_folder_matches_python(double_folder):
     assert proc.stdout.count("error contract case") == 3 and "PASS" in proc.stdout
 
 
+@pytest.mark.slow
 @needs_cc
 def test_float_folder_matches_python_and_calls_float_math(float_folder):
     folder, _ = float_folder
@@ -416,6 +417,7 @@ def test_float_folder_matches_python_and_calls_float_math(float_folder):
     assert {"tanhf", "sqrtf"} <= maths
 
 
+@pytest.mark.slow
 @needs_cc
 def test_compiled_struct_layout_agrees_with_the_layouts(problem, layout_folder, tmp_path):
     """offsetof / sizeof of the generated structs, printed by a C program, against to_dict()."""
@@ -469,6 +471,7 @@ def test_objects_need_only_libm(double_folder):
     assert "tanh" in und
 
 
+@pytest.mark.slow
 @pytest.mark.needs_cc
 @pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind not installed")
 def test_valgrind_memcheck_clean(double_folder):
@@ -478,6 +481,7 @@ def test_valgrind_memcheck_clean(double_folder):
     assert "ERROR SUMMARY: 0 errors" in proc.stderr
 
 
+@pytest.mark.slow
 @pytest.mark.needs_cc
 @pytest.mark.skipif(shutil.which("clang") is None, reason="clang not installed")
 def test_clang_builds_warning_free(problem, tmp_path):
@@ -487,6 +491,7 @@ def test_clang_builds_warning_free(problem, tmp_path):
     assert "warning" not in proc.stderr.lower()
 
 
+@pytest.mark.slow
 @needs_cc
 def test_cli_codegen_and_make_test(run_cli, tmp_path):
     out = tmp_path / "c"
@@ -496,6 +501,7 @@ def test_cli_codegen_and_make_test(run_cli, tmp_path):
     assert "PASS" in res.stdout and (out / "auv.h").exists()
 
 
+@pytest.mark.slow
 @needs_cc
 def test_sanitizers_clean(double_folder):
     folder, _ = double_folder
@@ -670,6 +676,7 @@ def test_rov_header_thrust_fields_follow_the_layout(rov, rov_folder):
     assert not re.search(r"\b(malloc|calloc|free|printf|memcpy|memset)\s*\(", gen)
 
 
+@pytest.mark.slow
 @needs_cc
 def test_rov_folder_matches_python(rov, rov_folder):
     folder, _ = rov_folder
@@ -685,6 +692,7 @@ def test_rov_folder_matches_python(rov, rov_folder):
     assert "PASS" in proc.stdout
 
 
+@pytest.mark.slow
 @needs_cc
 def test_rov_compiled_output_struct_agrees_with_the_layout(rov, rov_folder, tmp_path):
     folder, _ = rov_folder
@@ -697,6 +705,7 @@ def test_rov_compiled_output_struct_agrees_with_the_layout(rov, rov_folder, tmp_
     assert seen == _fields(out)
 
 
+@pytest.mark.slow
 @needs_cc
 def test_rov_float_folder_matches_python(tmp_path):
     rov = auvsym.build_problem(_rov_config("scaled"))
@@ -800,6 +809,7 @@ def test_kernel_choice_follows_the_adaptation_gains(paper_config_dict, tmp_path,
         embedded.export(problem, tmp_path / "c", vectors_horizon=0.01, kernel="fast")
 
 
+@pytest.mark.slow
 @needs_cc
 def test_casadi_kernel_folder_matches_python(problem, tmp_path):
     res = embedded.export(problem, tmp_path, vectors_horizon=0.5, kernel="casadi")
@@ -826,6 +836,7 @@ def _edge_states(problem, real="double"):
             "nan": ctrl.pack_state(nan, V, v)}
 
 
+@pytest.mark.slow
 @needs_cc
 @pytest.mark.parametrize("real", ["double", "float"])
 def test_both_kernels_step_edge_states_like_python(problem, tmp_path, real):

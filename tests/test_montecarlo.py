@@ -158,6 +158,7 @@ def test_kernel_sampled_mode_matches_simulate():
 
 
 # ---------------------------------------------------------------------- cluster
+@pytest.mark.slow
 def test_local_cluster_matches_synchronous(tmp_path):
     """Two worker processes: the toy map and a short Monte Carlo study give the results of
     the synchronous path; a flaky task is retried; a broken one is reported."""

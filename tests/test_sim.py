@@ -83,6 +83,7 @@ def test_cvodes_and_idas_agree(problem):
     assert np.abs(bdf.x[:, :12] - a.x[:, :12]).max() < 1e-6
 
 
+@pytest.mark.slow
 def test_sampled_approaches_continuous(problem):
     cont = simulate(problem, horizon=2.0, rtol=1e-10, atol=1e-12, compile=False)
     errs = []
@@ -104,6 +105,7 @@ def test_sampled_compiled_matches_vm(problem):
     np.testing.assert_allclose(a.x, b.x, rtol=1e-10, atol=1e-10)
 
 
+@pytest.mark.slow
 @pytest.mark.needs_cc
 def test_paper_gains_drive_e1_to_zero(problem):
     """With the paper's gains the 100 s run settles: final-window max |e1_i| <= threshold."""

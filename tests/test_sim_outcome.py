@@ -41,6 +41,7 @@ def _simulate(run_cli, tmp_path, config, check=None):
     return proc, summary
 
 
+@pytest.mark.slow
 def test_paper_run_holds_and_exits_0(run_cli, tmp_path, paper_check):
 
     proc, s = _simulate(run_cli, tmp_path, PAPER_CONFIG, paper_check)
@@ -50,6 +51,7 @@ def test_paper_run_holds_and_exits_0(run_cli, tmp_path, paper_check):
     assert "outcome: held" in proc.stdout
 
 
+@pytest.mark.slow
 def test_certified_bound_exceeded_exits_5_and_estimate_only_warns(run_cli, tmp_path,
                                                                   paper_check):
     """A certified figure below what the run realizes is a contradiction (exit 5); the same

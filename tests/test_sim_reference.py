@@ -36,6 +36,7 @@ def test_rhs_agrees_pointwise(problem_no_disturbance):
         np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-9 * np.abs(b).max())
 
 
+@pytest.mark.slow
 def test_short_run_agrees_with_solve_ivp(problem_no_disturbance):
     pb = problem_no_disturbance
     cas = simulate(pb, horizon=2.0, rtol=1e-10, atol=1e-12, compile=False)

@@ -143,6 +143,7 @@ def test_jbar_and_delta_over_the_set(spike):
     assert b["Jbar"].estimate <= b["Jbar"].bound
 
 
+@pytest.mark.slow
 def test_a_member_without_a_bound_leaves_the_set_without_one(monkeypatch):
     """Interval arithmetic withheld on one trajectory (the spike, the only one with horizon
     20): no figure over the set may be called certified."""

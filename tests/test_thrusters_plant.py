@@ -117,6 +117,7 @@ def test_a_current_drags_a_vehicle_at_rest_along_it():
         Plant(load_vehicle("nps_auv"), Disturbance.none(), current=[0.3, 0, 0])
 
 
+@pytest.mark.slow
 def test_rov_example_simulates_inside_the_thrust_limits(run_cli, tmp_path):
     """`auvsym simulate examples/bluerov2_heavy.yaml` converges with no thruster saturated."""
     import json
