@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from helpers import EXAMPLES, PAPER_CONFIG, ROOT, toy_config
+from helpers import EXAMPLES, EXAMPLES_DIR, PAPER_CONFIG, toy_config
 
 from auvsym.verify.conditions import REPORTED_ONLY
 
@@ -217,7 +217,7 @@ def test_35d_V0_against_the_closed_form_on_the_linear_vehicle(run_cli, write_con
     alpha e2. N(0) = N_d(0) = f_d_dot(0) = M eta_d^(3)(0) + D eta_d_ddot(0) (J(eta_d) = I: the
     trajectory is a surge), N_B(0) = 0 (W_hat(0) = 0)."""
     cfg = yaml.safe_load((EXAMPLES["linear_hold"]).read_text())
-    vpath = ROOT / "examples" / cfg["vehicle"]
+    vpath = EXAMPLES_DIR / cfg["vehicle"]
     cfg["vehicle"] = str(vpath)
     if nu0 is not None:
         cfg["initial_state"]["nu"] = nu0

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from helpers import EXAMPLES, ROOT, TOY_VEHICLE
+from helpers import DATA, EXAMPLES, TOY_VEHICLE
 from scipy.linalg import expm
 
 import auvsym
@@ -29,7 +29,7 @@ pytestmark = pytest.mark.e2e
 LINEAR = EXAMPLES["linear_hold"]
 #: a certified config whose sampled-loop condition fails at low rates (5 Hz): the certified
 #: file of 2026-12-15 (k_s = 30.76), kept as test data
-CERTIFIED = ROOT / "tests" / "data" / "linear_hold_ks30_certified.yaml"
+CERTIFIED = DATA / "linear_hold_ks30_certified.yaml"
 TOY = TOY_VEHICLE
 
 
