@@ -28,6 +28,7 @@ def _short(paper_config_dict, horizon=20.0, **sim):
 
 
 # ------------------------------------------------------------------------------ CLI, real runs
+@pytest.mark.slow
 def test_rise_nn_row_equals_simulate_and_figures_recompute(paper_config_dict, write_config,
                                                             run_cli, tmp_path):
     cfg = write_config(_short(paper_config_dict))

@@ -78,6 +78,7 @@ def test_pd_from_config_simulated_on_the_paper_scenario(paper):
         pb.error_system  # noqa: B018  (the proof quantities are RISE + NN's)
 
 
+@pytest.mark.slow
 def test_pd_simulate_cli_runs_without_theorem_checks(paper, tmp_path, run_cli):
     cfg = tmp_path / "pd.yaml"
     d = _with_controller(paper, {"type": "pd", "settings": {"kp": KP, "kd": KD}})

@@ -197,6 +197,7 @@ def test_design_on_the_paper_config_is_blocked_by_the_initial_velocity_error(tmp
     assert np.linalg.norm(u) / math.sqrt(2 * lam_U1) < d["limit"]
 
 
+@pytest.mark.slow
 def test_the_shipped_certified_example_holds_with_certainty(tmp_path):
     """examples/linear_hold_certified.yaml is `auvsym design examples/linear_hold.yaml`'s
     answer: check-gains certifies every condition (exit 0, certain), rho included."""

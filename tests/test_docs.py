@@ -28,8 +28,8 @@ def python_blocks(path: Path) -> list[str]:
 PRINTS = {"README.md": [], "docs/architecture.md": ["PID: success True", "box: success True"]}
 
 
-@pytest.mark.parametrize("doc", [pytest.param("README.md", marks=pytest.mark.slow),
-                                 "docs/architecture.md"])
+@pytest.mark.slow
+@pytest.mark.parametrize("doc", ["README.md", "docs/architecture.md"])
 def test_code_blocks_run(doc, tmp_path):
     blocks = python_blocks(ROOT / doc)
     assert blocks, f"{doc} has no python block"

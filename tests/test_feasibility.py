@@ -141,6 +141,7 @@ def test_paper_config_has_no_thrusters(paper_config_dict):
 
 
 # ------------------------------------------------------------------ in check-gains
+@pytest.mark.slow
 def test_check_gains_reports_actuation_beside_the_conditions():
     problem = auvsym.build_problem(_config())
     res = check_gains(problem, samples=200, multistart=1, certify=False, suggest=False,

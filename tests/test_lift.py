@@ -146,6 +146,7 @@ def _r_dot_at_start(problem):
     return np.concatenate([e1v, e2v, rv]), rdv, float(np.linalg.norm(np.asarray(nd)))
 
 
+@pytest.mark.slow
 def test_zeta3_covers_the_closed_loop_r_dot_at_the_start(tmp_path):
     """A nu-dependent disturbance, a large k_s and r(0) != 0 (the vehicle starts moving): the
     closed loop's ||r_dot(0+)|| is far above the 1.0 the old assumption declared, and the
@@ -168,6 +169,7 @@ def test_zeta3_covers_the_closed_loop_r_dot_at_the_start(tmp_path):
     assert any("closed-loop r_dot" in a for a in res.bounds.assumptions)
 
 
+@pytest.mark.slow
 def test_zeta3_without_nu_needs_no_r_dot(tmp_path):
     problem = build_problem(_config(tmp_path, disturbance={"model": "none"}))
     res = check_gains(problem, samples=2000, multistart=2, suggest=False)

@@ -31,6 +31,7 @@ def _direct_P(prob, res, series, beta2):
     return t, P0 - cumulative_trapezoid(L, t, initial=0.0)
 
 
+@pytest.mark.slow
 def test_p_by_parts_matches_a_fine_direct_quadrature_and_v_does_not_rise():
     prob = build_problem(EXAMPLES["linear_hold_certified"])
     chk = check_gains(prob, samples=2000).to_dict()

@@ -196,6 +196,7 @@ def test_stage_progress_bar_on_a_terminal_reaches_the_last_stage():
     assert f"{len(stages)}/{len(stages)}" in text and "100%" in text
 
 
+@pytest.mark.slow
 def test_check_gains_cli_progress_and_quiet(run_cli, write_config):
     cfg = toy_config()
     path = write_config(cfg, "toy.yaml")

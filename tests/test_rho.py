@@ -87,7 +87,7 @@ def _max_ratio_per_radius(problem, s_grid, seed: int) -> np.ndarray:
     return out
 
 
-@pytest.mark.parametrize("case", ["linear", "bluerov"])
+@pytest.mark.parametrize("case", ["linear", pytest.param("bluerov", marks=pytest.mark.slow)])
 def test_certified_rho_lies_above_the_ratio_at_fresh_random_points(case, request):
     problem, est, curve = request.getfixturevalue(case)
     assert curve.certified and curve.method == "bound"

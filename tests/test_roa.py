@@ -86,6 +86,7 @@ def check_json(tmp_path_factory) -> Path:
     return path
 
 
+@pytest.mark.slow
 def test_roa_cli_end_to_end(tmp_path, capsys, check_json):
     check = check_json
     out = tmp_path / "roa"
@@ -147,6 +148,7 @@ def test_roa_cli_end_to_end(tmp_path, capsys, check_json):
     assert (out / "roa.png").stat().st_size > 1000
 
 
+@pytest.mark.slow
 def test_roa_refuses_check_json_of_another_config(tmp_path, capsys, check_json):
     check = json.loads(check_json.read_text())
     data = yaml.safe_load(PAPER_CONFIG.read_text())
@@ -175,6 +177,7 @@ def test_roa_output_path_errors_before_work(tmp_path, capsys):
     assert code == 2
 
 
+@pytest.mark.slow
 def test_theorem_task_reproduces_simulate_table(tmp_path, check_json):
     """The full diagnostic run of item 4 is `auvsym simulate --check-json`'s theorem table:
     same rows, same outcome, same failures (here for the config's own initial state)."""
@@ -199,6 +202,7 @@ def test_theorem_task_reproduces_simulate_table(tmp_path, check_json):
     assert code == {"held": 0, "failed": 5, "did not track": 6}[table["outcome"]]
 
 
+@pytest.mark.slow
 def test_roa_failed_task_exit_3_with_partial_results(tmp_path, capsys, monkeypatch, check_json):
     """A run that raises on every attempt: its task is reported (error text, items), the
     other runs are written, exit 3."""

@@ -100,6 +100,7 @@ def test_diverging_sampled_loop_exits_6_with_partial_results(run_cli, tmp_path):
     assert (out / "fig2_tracking_errors.png").is_file()
 
 
+@pytest.mark.slow
 def test_no_compiler_falls_back_with_one_warning(run_cli, tmp_path, monkeypatch):
     monkeypatch.setenv("AUVSYM_CC", "/nonexistent")
     out = tmp_path / "vm"
@@ -110,6 +111,7 @@ def test_no_compiler_falls_back_with_one_warning(run_cli, tmp_path, monkeypatch)
     assert json.loads((out / "summary.json").read_text())["run"]["compiled"] is False
 
 
+@pytest.mark.slow
 @pytest.mark.needs_cc
 def test_sampled_mode_from_the_cli(run_cli, tmp_path):
     out = tmp_path / "sampled"

@@ -322,6 +322,7 @@ def test_numpy_library_functions_far_inside_the_assumed_widening():
     assert not bad, f"numpy's error (ulp) not far inside {assumed:g} ulp: {bad}"
 
 
+@pytest.mark.slow
 def test_library_assumption_is_stated_in_every_report(toy_feasible, tmp_path):
     from auvsym.verify import check_gains
     from auvsym.verify import report as rep

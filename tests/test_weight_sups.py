@@ -313,6 +313,7 @@ def test_paper_points_feasible_and_attained(paper):
         np.testing.assert_allclose(e.components, e.value, rtol=1e-9)
 
 
+@pytest.mark.slow
 def test_bluerov_sound_and_feasible(bluerov):
     problem, out = bluerov
     _check_points(problem, out)
@@ -322,6 +323,7 @@ def test_bluerov_sound_and_feasible(bluerov):
     assert out["zeta2"][1].estimate >= 0.95 * out["zeta2"][2]
 
 
+@pytest.mark.slow
 def test_parameterised_trajectories_and_anisotropic_gains():
     """A parameter box, two trajectories and non-isotropic Gamma1, Gamma2 (the projection
     factor enters zeta5's closed form): sound, feasible, attained."""
