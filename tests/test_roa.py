@@ -232,6 +232,7 @@ def test_roa_failed_task_exit_3_with_partial_results(tmp_path, capsys, monkeypat
         assert [r["run_index"] for r in csv.DictReader(fh)] == ["0", "2"]
 
 
+@pytest.mark.slow
 def test_contradiction_reported_exit_5(tmp_path, capsys, monkeypatch, check_json):
     """The plumbing of the theorem checks (item 4). No config is certified today (check-gains
     has no certified bound of rho, so a (35d) pass is never certain), so the decision is

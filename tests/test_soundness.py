@@ -79,6 +79,7 @@ def spike():
     return problem, estimate_bounds(problem, FEW), _true_sups(problem)
 
 
+@pytest.mark.slow
 def test_the_sampler_misses_the_spike(spike):
     """The scenario of the audit: the estimate over the set comes from the calm trajectory."""
     _, b, true = spike
@@ -87,6 +88,7 @@ def test_the_sampler_misses_the_spike(spike):
     assert f["where"]["trajectory"] == "calm"
 
 
+@pytest.mark.slow
 def test_trajectory_sups_over_the_set_bound_the_spike(spike):
     _, b, true = spike
     for group in ("eta_d", "gamma_d"):
@@ -97,6 +99,7 @@ def test_trajectory_sups_over_the_set_bound_the_spike(spike):
             assert f["estimate"] <= f["bound"] * (1 + 1e-12), (name, f)
 
 
+@pytest.mark.slow
 def test_zeta1_zeta3_over_the_set_bound_the_spike(spike):
     _, b, true = spike
     for name in ("zeta1", "zeta3"):
@@ -108,6 +111,7 @@ def test_zeta1_zeta3_over_the_set_bound_the_spike(spike):
         assert np.all(f.components >= true[name][1] * (1 - 1e-12)), (name, f.components)
 
 
+@pytest.mark.slow
 def test_closed_forms_zeta2_zeta4_zeta5_use_sound_sups(spike):
     problem, b, true = spike
     c = problem.controller
@@ -129,6 +133,7 @@ def test_closed_forms_zeta2_zeta4_zeta5_use_sound_sups(spike):
         assert f.estimate <= f.bound, (name, f.estimate, f.bound)  # the estimate is attained
 
 
+@pytest.mark.slow
 def test_jbar_and_delta_over_the_set(spike):
     problem, b, _ = spike
     # at the top of the pitch spike with e1 = -0.3 in pitch: theta = 0.8
