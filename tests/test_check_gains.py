@@ -7,9 +7,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from helpers import EXAMPLES, EXAMPLES_DIR, PAPER_CONFIG, toy_config
+
 from auvsym.verify.conditions import REPORTED_ONLY
-from conftest import PAPER_CONFIG, ROOT
-from test_bounds import toy_config
+
+pytestmark = pytest.mark.e2e
 
 FIGS = ("zeta1", "zeta2", "zeta3", "zeta4", "zeta5")
 IDS = {"35a", "35b", "35c", "35c_printed", "35d_V0", "35d_set_S"}
@@ -110,6 +112,7 @@ def test_paper_config_quick(run_cli, tmp_path):
     assert run_cli("info", out).returncode == 0
 
 
+@pytest.mark.slow
 def test_suggested_gains_hold(run_cli, write_config, tmp_path):
     """--write-config on a toy where the suggestion is feasible: the written config (parent
     folder created, a relative vehicle path rewritten) loads, and passes check-gains."""
@@ -213,8 +216,8 @@ def test_35d_V0_against_the_closed_form_on_the_linear_vehicle(run_cli, write_con
     J(eta(0)) nu(0); e2_dot(0) = J^-1 (k1 e1_dot + eta_d_ddot) - nu_dot(0); r = e2_dot +
     alpha e2. N(0) = N_d(0) = f_d_dot(0) = M eta_d^(3)(0) + D eta_d_ddot(0) (J(eta_d) = I: the
     trajectory is a surge), N_B(0) = 0 (W_hat(0) = 0)."""
-    cfg = yaml.safe_load((ROOT / "examples" / "linear_hold.yaml").read_text())
-    vpath = ROOT / "examples" / cfg["vehicle"]
+    cfg = yaml.safe_load((EXAMPLES["linear_hold"]).read_text())
+    vpath = EXAMPLES_DIR / cfg["vehicle"]
     cfg["vehicle"] = str(vpath)
     if nu0 is not None:
         cfg["initial_state"]["nu"] = nu0

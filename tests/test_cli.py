@@ -4,9 +4,11 @@ import copy
 import json
 
 import pytest
-from conftest import PAPER_CONFIG
+from helpers import PAPER_CONFIG
 
 from auvsym import __version__
+
+pytestmark = pytest.mark.e2e
 
 
 def test_version(run_cli):

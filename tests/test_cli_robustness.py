@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from conftest import PAPER_CONFIG, ROOT
+from helpers import PAPER_CONFIG, ROOT
 
 from auvsym import _io
 from auvsym.cli import main as cli_main
@@ -30,6 +30,8 @@ from auvsym.errors import (
     TrackingError,
     UsageError,
 )
+
+pytestmark = pytest.mark.e2e
 
 
 def run_main(*args):
@@ -475,6 +477,7 @@ def test_a_check_without_hash_is_used_with_a_warning(monkeypatch, tmp_path):
     assert code == 3 and "records no config hash" in err, err
 
 
+@pytest.mark.slow
 def test_check_gains_records_the_hash_and_simulate_refuses_it_after_k1_doubles(
         tmp_path, paper_config_dict, write_config):
     """The scenario of the reliability issue, end to end."""

@@ -11,12 +11,14 @@ import json
 import numpy as np
 import pytest
 import yaml
-from auvsym.sim import compare as cmp
-from conftest import ROOT
+from helpers import EXAMPLES
 
 import auvsym
 from auvsym.model import perturb
 from auvsym.model.vehicles import load_vehicle
+from auvsym.sim import compare as cmp
+
+pytestmark = pytest.mark.e2e
 
 
 def _short(paper_config_dict, horizon=20.0, **sim):
@@ -26,6 +28,7 @@ def _short(paper_config_dict, horizon=20.0, **sim):
 
 
 # ------------------------------------------------------------------------------ CLI, real runs
+@pytest.mark.slow
 def test_rise_nn_row_equals_simulate_and_figures_recompute(paper_config_dict, write_config,
                                                             run_cli, tmp_path):
     cfg = write_config(_short(paper_config_dict))
@@ -181,7 +184,7 @@ def test_perturbed_plants_are_seeded_and_spd():
 def test_saturation_time_on_the_thruster_vehicle():
     """PID's derivative kick at t = 0 saturates the BlueROV2's horizontal thrusters; the time
     is recomputed from tau through the Moore-Penrose inverse of B (identity weights)."""
-    d = yaml.safe_load((ROOT / "examples" / "bluerov2_heavy.yaml").read_text())
+    d = yaml.safe_load((EXAMPLES["bluerov2_heavy"]).read_text())
     d["simulation"]["horizon"] = 2.0
     prob = auvsym.build_problem(d)
     res = cmp.compare(prob, ["pid"], output_dt=0.002)

@@ -9,14 +9,16 @@ import casadi as ca
 import numpy as np
 import pytest
 import yaml
-from auvsym.sim import simulate
-from conftest import PAPER_CONFIG
+from helpers import PAPER_CONFIG
 
 import auvsym
 from auvsym.control import controller_names
 from auvsym.control.pd import PD
 from auvsym.errors import ConfigError
 from auvsym.model import kinematics as kin
+from auvsym.sim import simulate
+
+pytestmark = pytest.mark.e2e
 
 KP = [2000, 2000, 2000, 4000, 4000, 4000]
 KD = [4000] * 6
@@ -76,6 +78,7 @@ def test_pd_from_config_simulated_on_the_paper_scenario(paper):
         pb.error_system  # noqa: B018  (the proof quantities are RISE + NN's)
 
 
+@pytest.mark.slow
 def test_pd_simulate_cli_runs_without_theorem_checks(paper, tmp_path, run_cli):
     cfg = tmp_path / "pd.yaml"
     d = _with_controller(paper, {"type": "pd", "settings": {"kp": KP, "kd": KD}})

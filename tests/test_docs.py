@@ -12,8 +12,10 @@ import sys
 from pathlib import Path
 
 import pytest
+from helpers import PAPER_CONFIG, ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.e2e
+
 _BLOCK = re.compile(r"^```python\n(.*?)^```", re.M | re.S)
 
 
@@ -21,6 +23,12 @@ def python_blocks(path: Path) -> list[str]:
     return _BLOCK.findall(path.read_text(encoding="utf-8"))
 
 
+#: what a document's blocks must print, beyond running (docs/architecture.md: the two worked
+#: examples say their closed loop ran and converged)
+PRINTS = {"README.md": [], "docs/architecture.md": ["PID: success True", "box: success True"]}
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("doc", ["README.md", "docs/architecture.md"])
 def test_code_blocks_run(doc, tmp_path):
     blocks = python_blocks(ROOT / doc)
@@ -30,22 +38,15 @@ def test_code_blocks_run(doc, tmp_path):
     proc = subprocess.run([sys.executable, str(script)], cwd=ROOT, capture_output=True,
                           text=True, timeout=600)
     assert proc.returncode == 0, f"{doc}:\n{proc.stdout}\n{proc.stderr}"
-
-
-def test_architecture_examples_say_what_they_did(tmp_path):
-    """The two worked examples print their outcome (a closed loop that ran and converged)."""
-    script = tmp_path / "arch.py"
-    script.write_text("\n\n".join(python_blocks(ROOT / "docs/architecture.md")))
-    out = subprocess.run([sys.executable, str(script)], cwd=ROOT, capture_output=True,
-                         text=True, timeout=600).stdout
-    assert "PID: success True" in out and "box: success True" in out
+    for line in PRINTS[doc]:
+        assert line in proc.stdout, f"{doc} did not print {line!r}:\n{proc.stdout}"
 
 
 def test_example_config_comment_quotes_what_info_computes():
     """The paper config's comment on ||z(0)|| is the figure `auvsym info` reports."""
     import auvsym
 
-    text = (ROOT / "examples/fischer2011.yaml").read_text()
+    text = (PAPER_CONFIG).read_text()
     quoted = float(re.search(r"gives \|\|z\(0\)\|\| = ([0-9.]+)", text).group(1))
-    z0 = auvsym.build_problem(ROOT / "examples/fischer2011.yaml").initial_errors()["z_norm"]
+    z0 = auvsym.build_problem(PAPER_CONFIG).initial_errors()["z_norm"]
     assert quoted == float(f"{z0:.4g}")

@@ -3,11 +3,16 @@ thrust box, the feedforward the trajectory set needs, and whether it is attainab
 
 import itertools
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
+from helpers import EXAMPLES, PAPER_CONFIG
+from scipy.optimize import lsq_linear
+
+import auvsym
+from auvsym.model.actuation import allocation_matrix_of, thrusters_of
+from auvsym.model.vehicles import load_vehicle
 from auvsym.verify import check_gains
 from auvsym.verify import report as rep
 from auvsym.verify.actuation import (
@@ -17,19 +22,15 @@ from auvsym.verify.actuation import (
     attainable_range,
     utilisation,
 )
-from scipy.optimize import lsq_linear
 
-import auvsym
-from auvsym.model.actuation import allocation_matrix_of, thrusters_of
-from auvsym.model.vehicles import load_vehicle
+pytestmark = pytest.mark.integration
 
-ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = 400
 
 
 def _config(eta_d=("0.5*sin(w*t)", "0", "0", "0", "0", "0"), w=(0.05, 0.1), disturbance=None,
             horizon=60.0):
-    d = yaml.safe_load((ROOT / "examples" / "fischer2011.yaml").read_text())
+    d = yaml.safe_load((PAPER_CONFIG).read_text())
     d["vehicle"] = "bluerov2_heavy"
     d["trajectories"] = [{"name": "surge", "eta_d": list(eta_d), "horizon": horizon,
                           "parameters": {"w": list(w)}}]
@@ -140,6 +141,7 @@ def test_paper_config_has_no_thrusters(paper_config_dict):
 
 
 # ------------------------------------------------------------------ in check-gains
+@pytest.mark.slow
 def test_check_gains_reports_actuation_beside_the_conditions():
     problem = auvsym.build_problem(_config())
     res = check_gains(problem, samples=200, multistart=1, certify=False, suggest=False,
@@ -184,12 +186,11 @@ def test_unsolved_wrenches_leave_the_answer_undetermined():
     import copy
 
     import yaml
-    from auvsym.verify.actuation import actuator_feasibility
-    from conftest import ROOT
 
     import auvsym
+    from auvsym.verify.actuation import actuator_feasibility
 
-    d = yaml.safe_load((ROOT / "examples/bluerov2_heavy.yaml").read_text())
+    d = yaml.safe_load((EXAMPLES["bluerov2_heavy"]).read_text())
     e = copy.deepcopy(d)
     k = 2.9  # the survey 2.9 times faster: some wrenches beyond the minimum-norm allocation
     e["trajectories"][0]["eta_d"][0:2] = [f"1.5*sin({k}*t/6)", f"1.5*(1 - cos({k}*t/6))"]

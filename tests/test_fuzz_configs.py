@@ -26,11 +26,13 @@ from pathlib import Path
 
 import pytest
 import yaml
-from conftest import PAPER_CONFIG
+from helpers import PAPER_CONFIG
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from auvsym.cli.main import main
+
+pytestmark = pytest.mark.e2e
 
 BASE = yaml.safe_load(PAPER_CONFIG.read_text())
 

@@ -2,12 +2,15 @@
 closed-loop r_dot (D11): each against an independent computation."""
 
 import math
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
 import pytest
 import yaml
+from helpers import EXAMPLES, TOY_VEHICLE
+
+from auvsym import build_problem
+from auvsym.model import kinematics as kin
 from auvsym.verify import bounds as bd
 from auvsym.verify import check_gains
 from auvsym.verify.bounds import BoundContext, BoundSettings
@@ -15,17 +18,14 @@ from auvsym.verify.figures import ALL_TIME
 from auvsym.verify.lift import N_MAX, lift_time, lifts
 from auvsym.verify.sampling import Evaluator
 
-from auvsym import build_problem
-from auvsym.model import kinematics as kin
+pytestmark = pytest.mark.integration
 
-ROOT = Path(__file__).resolve().parents[1]
-
-LINEAR = ROOT / "examples" / "linear_hold.yaml"
+LINEAR = EXAMPLES["linear_hold"]
 
 
 def _config(tmp_path, **changes):
     data = yaml.safe_load(LINEAR.read_text())
-    data["vehicle"] = str(ROOT / "examples" / "vehicles" / "toy_linear.yaml")
+    data["vehicle"] = str(TOY_VEHICLE)
     for key, value in changes.items():
         data[key] = value
     path = tmp_path / "config.yaml"
@@ -146,6 +146,7 @@ def _r_dot_at_start(problem):
     return np.concatenate([e1v, e2v, rv]), rdv, float(np.linalg.norm(np.asarray(nd)))
 
 
+@pytest.mark.slow
 def test_zeta3_covers_the_closed_loop_r_dot_at_the_start(tmp_path):
     """A nu-dependent disturbance, a large k_s and r(0) != 0 (the vehicle starts moving): the
     closed loop's ||r_dot(0+)|| is far above the 1.0 the old assumption declared, and the
@@ -168,6 +169,7 @@ def test_zeta3_covers_the_closed_loop_r_dot_at_the_start(tmp_path):
     assert any("closed-loop r_dot" in a for a in res.bounds.assumptions)
 
 
+@pytest.mark.slow
 def test_zeta3_without_nu_needs_no_r_dot(tmp_path):
     problem = build_problem(_config(tmp_path, disturbance={"model": "none"}))
     res = check_gains(problem, samples=2000, multistart=2, suggest=False)
@@ -179,7 +181,7 @@ def test_zeta3_without_nu_needs_no_r_dot(tmp_path):
 def test_station_all_time_gamma_d_dot_covers_the_audit_value():
     """The audit found ||gamma_d_dot|| = 0.043873 at t = 837.758 s on the station trajectory,
     above the [0, 100] bound 0.04257; the all-time bound covers it (and a dense search)."""
-    problem = build_problem(ROOT / "examples" / "bluerov2_station.yaml")
+    problem = build_problem(EXAMPLES["bluerov2_station"])
     fig = _trajectory_sups(problem).gamma_d["gamma_d_dot"]
     assert fig.t_domain == ALL_TIME and fig.bound >= 0.043873
     traj = problem.trajectories[0]

@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import PAPER_CONFIG
+
 from auvsym.sim.montecarlo import (
     Engine,
     Kernel,
@@ -19,8 +21,7 @@ from auvsym.sim.montecarlo import (
     problem_for,
 )
 
-ROOT = Path(__file__).resolve().parents[1]
-PAPER = ROOT / "examples" / "fischer2011.yaml"
+pytestmark = pytest.mark.integration
 
 
 # ---------------------------------------------------------------------- toy system
@@ -121,7 +122,7 @@ def test_kernel_matches_full_simulation():
     """The kernel's statistics equal those of the full simulator's output series."""
     from auvsym.sim import simulate
 
-    src = ProblemSource.of(PAPER)
+    src = ProblemSource.of(PAPER_CONFIG)
     pb = problem_for(src)
     ks = KernelSettings.resolve(pb, horizon=8.0)
     k = Kernel(pb, ks)
@@ -146,7 +147,7 @@ def test_kernel_matches_full_simulation():
 def test_kernel_sampled_mode_matches_simulate():
     from auvsym.sim import simulate
 
-    pb = problem_for(ProblemSource.of(PAPER))
+    pb = problem_for(ProblemSource.of(PAPER_CONFIG))
     ks = KernelSettings.resolve(pb, horizon=1.0, mode="sampled", rate=500.0)
     st = Kernel(pb, ks).run(pb.eta0, pb.nu0)
     ref = simulate(pb, mode="sampled", rate=500.0, horizon=1.0)
@@ -157,14 +158,16 @@ def test_kernel_sampled_mode_matches_simulate():
 
 
 # ---------------------------------------------------------------------- cluster
+@pytest.mark.slow
 def test_local_cluster_matches_synchronous(tmp_path):
     """Two worker processes: the toy map and a short Monte Carlo study give the results of
     the synchronous path; a flaky task is retried; a broken one is reported."""
     import cloudpickle
+
     from auvsym.sim.roa import run_roa
 
     cloudpickle.register_pickle_by_value(sys.modules[__name__])  # workers need not import us
-    src = ProblemSource.of(PAPER)
+    src = ProblemSource.of(PAPER_CONFIG)
     pb = problem_for(src)
     ks = KernelSettings.resolve(pb, horizon=1.0)
     toy = [(3, k) for k in range(40)]

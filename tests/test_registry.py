@@ -6,6 +6,10 @@ import json
 
 import numpy as np
 import pytest
+from helpers import check_dict, toy_config
+
+import auvsym
+from auvsym.cli.common import StageProgress
 from auvsym.sim import outputs, simulate, validate
 from auvsym.verify import (
     DEFAULT_REGISTRY,
@@ -19,11 +23,8 @@ from auvsym.verify import (
     sampling,
 )
 from auvsym.verify import report as rep
-from test_bounds import toy_config
-from test_sim_validate import check_dict
 
-import auvsym
-from auvsym.cli.common import StageProgress
+pytestmark = pytest.mark.e2e
 
 QUICK = {"samples": 300, "multistart": 1, "certify": False}
 
@@ -195,6 +196,7 @@ def test_stage_progress_bar_on_a_terminal_reaches_the_last_stage():
     assert f"{len(stages)}/{len(stages)}" in text and "100%" in text
 
 
+@pytest.mark.slow
 def test_check_gains_cli_progress_and_quiet(run_cli, write_config):
     cfg = toy_config()
     path = write_config(cfg, "toy.yaml")

@@ -17,16 +17,18 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 import pytest
+from helpers import EXAMPLES
+
+import auvsym
 from auvsym.verify import rho as rh
 from auvsym.verify.bounds import BoundContext, BoundSettings, Builder, z_syms
 from auvsym.verify.interval_norms import interval_matrix_norm
 from auvsym.verify.sampling import Evaluator
 
-import auvsym
+pytestmark = pytest.mark.integration
 
-ROOT = Path(__file__).resolve().parents[1]
-LINEAR = ROOT / "examples" / "linear_hold_certified.yaml"
-BLUEROV = ROOT / "examples" / "bluerov2_station.yaml"
+LINEAR = EXAMPLES["linear_hold_certified"]
+BLUEROV = EXAMPLES["bluerov2_station"]
 POINTS = 2000
 
 
@@ -86,7 +88,7 @@ def _max_ratio_per_radius(problem, s_grid, seed: int) -> np.ndarray:
     return out
 
 
-@pytest.mark.parametrize("case", ["linear", "bluerov"])
+@pytest.mark.parametrize("case", ["linear", pytest.param("bluerov", marks=pytest.mark.slow)])
 def test_certified_rho_lies_above_the_ratio_at_fresh_random_points(case, request):
     problem, est, curve = request.getfixturevalue(case)
     assert curve.certified and curve.method == "bound"

@@ -17,14 +17,16 @@ import math
 import casadi as ca
 import numpy as np
 import pytest
-from auvsym.verify import BoundSettings, Figure, check, estimate_bounds
-from auvsym.verify import bounds as bd
-from auvsym.verify import interval as iv
-from test_bounds import toy_config
+from helpers import toy_config
 
 import auvsym
 from auvsym.control import network as nn
 from auvsym.model import kinematics as kin
+from auvsym.verify import BoundSettings, Figure, check, estimate_bounds
+from auvsym.verify import bounds as bd
+from auvsym.verify import interval as iv
+
+pytestmark = pytest.mark.integration
 
 T0, WIDTH = 13.37, 0.01  # the spike: a Gaussian bump of width 0.01 s at t = 13.37 s
 BUMP = f"exp(-((t-{T0})/{WIDTH})**2)"
@@ -77,6 +79,7 @@ def spike():
     return problem, estimate_bounds(problem, FEW), _true_sups(problem)
 
 
+@pytest.mark.slow
 def test_the_sampler_misses_the_spike(spike):
     """The scenario of the audit: the estimate over the set comes from the calm trajectory."""
     _, b, true = spike
@@ -85,6 +88,7 @@ def test_the_sampler_misses_the_spike(spike):
     assert f["where"]["trajectory"] == "calm"
 
 
+@pytest.mark.slow
 def test_trajectory_sups_over_the_set_bound_the_spike(spike):
     _, b, true = spike
     for group in ("eta_d", "gamma_d"):
@@ -95,6 +99,7 @@ def test_trajectory_sups_over_the_set_bound_the_spike(spike):
             assert f["estimate"] <= f["bound"] * (1 + 1e-12), (name, f)
 
 
+@pytest.mark.slow
 def test_zeta1_zeta3_over_the_set_bound_the_spike(spike):
     _, b, true = spike
     for name in ("zeta1", "zeta3"):
@@ -106,6 +111,7 @@ def test_zeta1_zeta3_over_the_set_bound_the_spike(spike):
         assert np.all(f.components >= true[name][1] * (1 - 1e-12)), (name, f.components)
 
 
+@pytest.mark.slow
 def test_closed_forms_zeta2_zeta4_zeta5_use_sound_sups(spike):
     problem, b, true = spike
     c = problem.controller
@@ -127,6 +133,7 @@ def test_closed_forms_zeta2_zeta4_zeta5_use_sound_sups(spike):
         assert f.estimate <= f.bound, (name, f.estimate, f.bound)  # the estimate is attained
 
 
+@pytest.mark.slow
 def test_jbar_and_delta_over_the_set(spike):
     problem, b, _ = spike
     # at the top of the pitch spike with e1 = -0.3 in pitch: theta = 0.8
@@ -141,6 +148,7 @@ def test_jbar_and_delta_over_the_set(spike):
     assert b["Jbar"].estimate <= b["Jbar"].bound
 
 
+@pytest.mark.slow
 def test_a_member_without_a_bound_leaves_the_set_without_one(monkeypatch):
     """Interval arithmetic withheld on one trajectory (the spike, the only one with horizon
     20): no figure over the set may be called certified."""
@@ -319,6 +327,7 @@ def test_numpy_library_functions_far_inside_the_assumed_widening():
     assert not bad, f"numpy's error (ulp) not far inside {assumed:g} ulp: {bad}"
 
 
+@pytest.mark.slow
 def test_library_assumption_is_stated_in_every_report(toy_feasible, tmp_path):
     from auvsym.verify import check_gains
     from auvsym.verify import report as rep

@@ -8,17 +8,18 @@ import math
 
 import numpy as np
 import pytest
+from helpers import EXAMPLES, PAPER_CONFIG, toy_config
+from scipy.optimize import minimize
+
+import auvsym
 from auvsym.verify import bounds as bd
 from auvsym.verify.bounds import BoundContext, BoundSettings
 from auvsym.verify.registry import DEFAULT_REGISTRY
 from auvsym.verify.sampling import Evaluator
-from conftest import PAPER_CONFIG, ROOT
-from scipy.optimize import minimize
-from test_bounds import toy_config
 
-import auvsym
+pytestmark = pytest.mark.integration
 
-BLUEROV_CONFIG = ROOT / "examples" / "bluerov2_heavy.yaml"
+BLUEROV_CONFIG = EXAMPLES["bluerov2_heavy"]
 NB_STAGE = "zeta2, zeta4, zeta5"
 NAMES = ("zeta2", "zeta4", "zeta5")
 SAMPLES = 2000
@@ -313,6 +314,7 @@ def test_paper_points_feasible_and_attained(paper):
         np.testing.assert_allclose(e.components, e.value, rtol=1e-9)
 
 
+@pytest.mark.slow
 def test_bluerov_sound_and_feasible(bluerov):
     problem, out = bluerov
     _check_points(problem, out)
@@ -322,6 +324,7 @@ def test_bluerov_sound_and_feasible(bluerov):
     assert out["zeta2"][1].estimate >= 0.95 * out["zeta2"][2]
 
 
+@pytest.mark.slow
 def test_parameterised_trajectories_and_anisotropic_gains():
     """A parameter box, two trajectories and non-isotropic Gamma1, Gamma2 (the projection
     factor enters zeta5's closed form): sound, feasible, attained."""
