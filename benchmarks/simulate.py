@@ -34,11 +34,11 @@ from pathlib import Path
 
 import numpy as np
 import yaml
-from auvsym.sim import simulate
-from auvsym.sim.reference_numpy import solve_reference
 
 import auvsym
 from auvsym._casadi import compile_cache as codegen
+from auvsym.sim import simulate
+from auvsym.sim.reference_numpy import solve_reference
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -156,6 +156,7 @@ def _sampled_before(pb, rate, horizon, repeat):
     semantic interposition (CasADi's helpers called through the PLT). Returns (best seconds,
     final state), the baseline of the sampled row."""
     import casadi as ca
+
     from auvsym.sim.closed_loop import DiagnosedLoop
 
     cl = DiagnosedLoop(pb, 0)

@@ -45,12 +45,12 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from auvsym.sim import integrate, outputs
-from auvsym.sim.plots import save_figures
 from scipy.integrate import trapezoid
 
 from auvsym.errors import ConfigError
 from auvsym.layout import DOF_NAMES, WRENCH_NAMES
+from auvsym.sim import integrate, outputs
+from auvsym.sim.plots import save_figures
 
 __all__ = ["DEFAULT_CONTROLLERS", "CompareResult", "RunRecord", "build_controller",
            "compare", "problem_for", "run_figures", "aggregate", "PER_DOF", "SCALARS"]

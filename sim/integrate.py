@@ -11,6 +11,8 @@ from dataclasses import dataclass, field
 from typing import cast
 
 import numpy as np
+
+from auvsym._casadi import compile_cache as codegen
 from auvsym.sim.closed_loop import DiagnosedLoop
 from auvsym.sim.outputs import time_series
 from auvsym.sim.simulator import (
@@ -22,8 +24,6 @@ from auvsym.sim.simulator import (
     Simulator,
     resolve_settings,
 )
-
-from auvsym._casadi import compile_cache as codegen
 
 # METHODS, INTEGRATORS, IDAS_OPTIONS and MODES are the simulator's, named here for the callers
 # of simulate()

@@ -42,12 +42,12 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+
+from auvsym.errors import ConfigError, UsageError
 from auvsym.sim import engine as _engine
 from auvsym.sim.engine import MapResult, TaskFailure
 from auvsym.sim.memo import memoized
 from auvsym.sim.simulator import BufferedCall, Simulator, resolve_settings
-
-from auvsym.errors import ConfigError, UsageError
 
 __all__ = [
     "Engine",

@@ -55,6 +55,10 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+from scipy.special import betaincinv
+
+from auvsym.errors import ConfigError
+from auvsym.layout import DOF_NAMES, VELOCITY_NAMES
 from auvsym.sim.memo import memoized
 from auvsym.sim.montecarlo import (
     Engine,
@@ -64,10 +68,6 @@ from auvsym.sim.montecarlo import (
     problem_for,
 )
 from auvsym.sim.simulator import BufferedCall
-from scipy.special import betaincinv
-
-from auvsym.errors import ConfigError
-from auvsym.layout import DOF_NAMES, VELOCITY_NAMES
 
 __all__ = [
     "RADIUS_FACTORS",

@@ -14,18 +14,17 @@ independent computations.
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
 import pytest
+from helpers import EXAMPLES
 
 import auvsym
 from auvsym.analysis import proof
 from auvsym.errors import ConfigError
 
-ROOT = Path(__file__).resolve().parents[1]
-
+pytestmark = pytest.mark.integration
 
 def _e2_of_state(loop):
     """(t, x, p) -> e2 of the controller's law (the tracking error the controller sees)."""
@@ -45,7 +44,7 @@ def _r_by_differences(loop, t0, x0, p, alpha, h=1e-6):
 
 @pytest.mark.parametrize("name", ["fischer2011", "bluerov2_heavy"])
 def test_r0_against_finite_differences(name):
-    pb = auvsym.build_problem(ROOT / "examples" / f"{name}.yaml")
+    pb = auvsym.build_problem(EXAMPLES[name])
     ie = pb.initial_errors(0)
     loop = pb.closed_loop(0)
     r_fd = _r_by_differences(loop, 0.0, pb.initial_state(0), pb.parameter_vector(0),
@@ -60,7 +59,7 @@ def test_diagnostics_r_against_finite_differences():
     """r in the simulator's diagnostics at off-nominal states (errors, weights away from 0)."""
     from auvsym.sim.closed_loop import DiagnosedLoop
 
-    pb = auvsym.build_problem(ROOT / "examples" / "fischer2011.yaml")
+    pb = auvsym.build_problem(EXAMPLES["fischer2011"])
     loop = DiagnosedLoop(pb, 0)
     rng = np.random.default_rng(5)
     p = pb.parameter_vector(0)
@@ -75,7 +74,7 @@ def test_gains_as_inputs_match_a_rebuilt_problem():
     """initial_function at other gains = the quantities of the problem with those gains."""
     from auvsym.verify.conditions import initial_y
 
-    pb = auvsym.build_problem(ROOT / "examples" / "linear_hold.yaml")
+    pb = auvsym.build_problem(EXAMPLES["linear_hold"])
     new = {"k1": np.full(6, 0.9), "alpha": np.full(6, 1.7), "beta": np.full(6, 0.3),
            "ks": np.full(6, 12.0)}
     other = pb.with_gains(**new)
@@ -95,7 +94,7 @@ def test_gains_as_inputs_match_a_rebuilt_problem():
 
 
 def test_P0_affine_in_beta_and_Q0_closed_form():
-    pb = auvsym.build_problem(ROOT / "examples" / "fischer2011.yaml")
+    pb = auvsym.build_problem(EXAMPLES["fischer2011"])
     an = pb.analysis
     loop, g = pb.closed_loop(0), pb.gain_vector
     args = (loop, 0, pb.eta0, pb.nu0, g)
@@ -124,7 +123,7 @@ def test_P0_affine_in_beta_and_Q0_closed_form():
 def test_no_analysis_for_a_controller_without_a_proof(tmp_path):
     import yaml
 
-    data = yaml.safe_load((ROOT / "examples" / "fischer2011.yaml").read_text())
+    data = yaml.safe_load((EXAMPLES["fischer2011"]).read_text())
     data["controller"] = {"type": "pid"}
     pb = auvsym.build_problem(data)
     assert pb.analysis is None

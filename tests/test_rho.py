@@ -266,9 +266,8 @@ def test_taylor_bound_of_h_on_bluerov_lies_above_fresh_random_ratios(monkeypatch
     also at points along the top right-singular vectors of dh/dz, where the ratio is largest;
     not vacuous at the smallest radius (within 8x of the sampled sup) and below the
     mean-value bound there (so it is the bound rho_curve certifies there)."""
-    from auvsym.verify import lift
-
     from auvsym.control.rise_nn import gain_vector
+    from auvsym.verify import lift
 
     problem = auvsym.build_problem(BLUEROV)
     es = problem.error_system

@@ -15,8 +15,11 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 import pytest
+
 from auvsym.verify import taylor as tm
 from auvsym.verify.interval_norms import interval_matrix_norm
+
+pytestmark = pytest.mark.unit
 
 N_Z = 3
 

@@ -16,10 +16,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import minimize_scalar
 
+from auvsym.layout import DOF_NAMES
 from auvsym.verify.figures import ALL_TIME
 from auvsym.verify.figures import json_number as _num
-
-from auvsym.layout import DOF_NAMES
 
 __all__ = ["Condition", "Verdict", "check", "best_split", "lambda1_max", "initial_y",
            "SUGGEST_MARGIN", "DECIDING", "REPORTED_ONLY"]

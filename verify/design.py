@@ -50,13 +50,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from auvsym.analysis import proof
+from auvsym.model import kinematics as kin
 from auvsym.verify.bounds import BoundSettings, zeta5_terms
 from auvsym.verify.conditions import REPORTED_ONLY, initial_y
 from auvsym.verify.registry import estimate_bounds
 from auvsym.verify.rho import update_law_coefficient, update_law_constant
-
-from auvsym.analysis import proof
-from auvsym.model import kinematics as kin
 
 __all__ = ["DesignResult", "design", "s_required_lower_bound", "fit_ideal_weights"]
 
@@ -337,11 +337,10 @@ def design(config_path: str | Path, *, samples: int = 2000, seed: int = 0,
            verify_samples: int | None = None, progress=None) -> DesignResult:
     """Search for a certified config (module docstring). ``progress``: a callable taking one
     line of text, or None."""
-    from auvsym.verify import check_gains
-
     from auvsym.config import schema
     from auvsym.errors import AuvsymError, UsageError
     from auvsym.problem import build_problem
+    from auvsym.verify import check_gains
 
     if not all(0 < f < 1 for f in lambda_fractions):
         raise UsageError("--lambda1-fractions: each fraction must lie in (0, 1) (k_B = k1 - "

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
+
 from auvsym.verify import lift
 from auvsym.verify.bounds import lift_blocks
 from auvsym.verify.interval import IntervalFunction

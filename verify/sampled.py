@@ -25,10 +25,10 @@ import math
 from typing import Any
 
 import numpy as np
-from auvsym.verify.figures import json_number
 from scipy.linalg import eigh
 
 from auvsym.layout import per_axis
+from auvsym.verify.figures import json_number
 
 __all__ = ["METHOD", "sampled_condition", "fast_mode_limit", "rate_needed", "outside_line"]
 

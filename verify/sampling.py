@@ -19,8 +19,9 @@ from typing import Any, cast
 
 import casadi as ca
 import numpy as np
-from auvsym.verify import lift
 from scipy.optimize import minimize
+
+from auvsym.verify import lift
 
 __all__ = ["Block", "Domain", "SupEstimate", "Evaluator", "estimate_sup", "sample_domain",
            "estimate_window", "estimate_figure", "ESTIMATE_WINDOW_MAX",

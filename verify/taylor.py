@@ -51,6 +51,7 @@ from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
+
 from auvsym.verify import interval as iv
 
 __all__ = ["rewrite_sign_products", "BallTaylor", "TaylorEnclosure", "ratio_bounds",

@@ -16,6 +16,9 @@ from typing import Any, NamedTuple, cast
 
 import casadi as ca
 import numpy as np
+
+from auvsym.control.rise_nn import GAINS, gain_vector
+from auvsym.layout import DOF_NAMES
 from auvsym.verify import branch_and_bound as bb
 from auvsym.verify import lift
 from auvsym.verify.figures import Figure
@@ -23,9 +26,6 @@ from auvsym.verify.sampling import (
     Block,
     Evaluator,
 )
-
-from auvsym.control.rise_nn import GAINS, gain_vector
-from auvsym.layout import DOF_NAMES
 
 __all__ = ["BoundSettings", "BoundContext", "Certified", "Builder", "Member", "over_set",
            "certify", "gains_block", "joint_domain", "lift_blocks", "set_horizon", "z_syms",

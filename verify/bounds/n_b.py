@@ -7,6 +7,8 @@ import math
 from typing import NamedTuple
 
 import numpy as np
+
+from auvsym.control import network as nn
 from auvsym.verify.bounds import weight_sups
 from auvsym.verify.bounds.core import (
     TRAJECTORY_STAGE,
@@ -24,8 +26,6 @@ from auvsym.verify.sampling import (
     chunk_for,
     local_objective,
 )
-
-from auvsym.control import network as nn
 
 
 # ---------------------------------------------------------------------- zeta2, zeta4, zeta5: N_B

@@ -7,6 +7,7 @@ from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
+
 from auvsym.verify import lift
 from auvsym.verify.bounds import core
 from auvsym.verify.bounds.core import (

@@ -9,6 +9,9 @@ from typing import NamedTuple, cast
 
 import casadi as ca
 import numpy as np
+
+from auvsym.control import network as nn
+from auvsym.model import kinematics as kin
 from auvsym.verify import lift
 from auvsym.verify.bounds.core import (
     AXES,
@@ -29,9 +32,6 @@ from auvsym.verify.sampling import (
     local_objective,
     sample_domain,
 )
-
-from auvsym.control import network as nn
-from auvsym.model import kinematics as kin
 
 
 # ---------------------------------------------------------------------- exact: m_low, m_high
