@@ -84,6 +84,7 @@ __all__ = [
     "run_roa",
     "write_outputs",
     "to_json",
+    "json_value",
 ]
 
 #: Default radii, as multiples of the certified radius (or of the config's own s).
@@ -622,7 +623,7 @@ def _contradiction(d: dict, reasons: list[str], by: str) -> dict:
 
 
 # ---------------------------------------------------------------------- outputs
-def _num(x):
+def json_value(x):
     """JSON-ready: numpy scalars and arrays as Python, inf / nan as strings."""
     if x is None:
         return None
@@ -634,9 +635,9 @@ def _num(x):
         x = float(x)
         return x if math.isfinite(x) else ("inf" if x > 0 else ("-inf" if x < 0 else "nan"))
     if isinstance(x, dict):
-        return {k: _num(v) for k, v in x.items()}
+        return {k: json_value(v) for k, v in x.items()}
     if isinstance(x, (list, tuple, np.ndarray)):
-        return [_num(v) for v in x]
+        return [json_value(v) for v in x]
     return x
 
 
@@ -644,7 +645,7 @@ def to_json(result: dict) -> str:
     """``roa.json``: the result without the per-run list (that is ``runs.csv``), infinite
     values as the strings "inf" / "-inf" (as check-gains' JSON)."""
     body = {k: v for k, v in result.items() if k != "runs"}
-    return json.dumps(_num(body), indent=2) + "\n"
+    return json.dumps(json_value(body), indent=2) + "\n"
 
 
 _TABLE_KEYS = ("radius", "runs", "converged", "fraction", "lower95", "worst_final_e1",

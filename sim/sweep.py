@@ -38,7 +38,7 @@ from auvsym.sim.montecarlo import (
     problem_for,
     run_initial_state,
 )
-from auvsym.sim.roa import _num, clopper_pearson_lower, run_at_radius
+from auvsym.sim.roa import clopper_pearson_lower, json_value, run_at_radius
 
 __all__ = ["GAIN_AXES", "parse_grid", "grid_points", "run_sweep", "write_outputs",
            "SWEEP_FILES"]
@@ -225,7 +225,7 @@ def table_rows(result: dict) -> tuple[list[str], list[dict]]:
 def write_outputs(folder: Path, result: dict) -> list[Path]:
     """sweep.json, sweep.csv and sweep.png into ``folder`` (a staging folder)."""
     folder = Path(folder)
-    (folder / "sweep.json").write_text(json.dumps(_num(result), indent=2) + "\n",
+    (folder / "sweep.json").write_text(json.dumps(json_value(result), indent=2) + "\n",
                                        encoding="utf-8")
     keys, rows = table_rows(result)
     buf = io.StringIO()

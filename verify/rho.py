@@ -43,12 +43,12 @@ from auvsym.verify.interval_norms import (
 from auvsym.verify.sampling import (
     Block,
     Domain,
-    _split,
     chunk_for,
     local_max,
     local_objective,
     local_problem,
     sample_domain,
+    split_point,
 )
 
 __all__ = ["RhoEstimate", "RHO_NOTE", "estimate_rho", "RhoBoundParts", "update_law_constant",
@@ -216,7 +216,7 @@ def estimate_rho(ctx: BoundContext, _shared: None) -> RhoEstimate:
                 objf = local_problem(F, dom_j, evaluator=ctx.evaluator)
                 for st in starts:
                     x = local_max(objf, dom_j, st)
-                    pt = _split(x, dom_j)
+                    pt = split_point(x, dom_j)
                     v = float(np.linalg.norm(np.asarray(F(*pt))))
                     if np.isfinite(v) and v > cand:
                         cand, arg = v, pt

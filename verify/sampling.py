@@ -25,7 +25,7 @@ from auvsym.verify import lift
 
 __all__ = ["Block", "Domain", "SupEstimate", "Evaluator", "estimate_sup", "sample_domain",
            "estimate_window", "estimate_figure", "ESTIMATE_WINDOW_MAX",
-           "local_max", "local_problem", "evaluate_samples"]
+           "local_max", "local_problem", "evaluate_samples", "split_point"]
 
 
 @dataclass(frozen=True)
@@ -263,7 +263,7 @@ def _fixed_values(domain: Domain) -> np.ndarray:
     return np.concatenate(vals) if vals else np.zeros(0)
 
 
-def _split(theta: np.ndarray, domain: Domain) -> list[np.ndarray]:
+def split_point(theta: np.ndarray, domain: Domain) -> list[np.ndarray]:
     out, k = [], 0
     for b in domain.blocks:
         if b.kind == "fixed":
@@ -368,7 +368,7 @@ def local_max(objf, domain: Domain, start: list[np.ndarray], maxiter: int = 60,
     n_free = sum(b.size for b in domain.free) if n_free is None else n_free
     x = _ascend(objf, domain, start, maxiter)
     if n_free <= 4:
-        x = _maximise_locally(objf, domain, _split(x, domain), maxiter)
+        x = _maximise_locally(objf, domain, split_point(x, domain), maxiter)
     return x
 
 
@@ -456,7 +456,7 @@ def estimate_sup(F: ca.Function, domain: Domain, *, samples: int, seed: int = 0,
             except (ValueError, RuntimeError):
                 continue
             runs += 1
-            pt = _split(x, domain)
+            pt = split_point(x, domain)
             y = np.asarray(F(*pt)).ravel()
             if not np.all(np.isfinite(y)):
                 continue

@@ -11,20 +11,9 @@ import argparse
 import sys
 from typing import Any
 
-from auvsym.cli.common import StageProgress, config_fingerprint
+from auvsym.cli.common import StageProgress, config_fingerprint, int_at_least
 
 __all__ = ["register", "run_check_gains"]
-
-
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"expected a positive integer; received {text!r}") from None
-    if v < 10:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 10; received {v}")
-    return v
 
 
 def _int(text: str) -> int:
@@ -115,7 +104,7 @@ def register(sub: Any) -> None:
     p.add_argument("--json", metavar="FILE", help="write the full result as JSON "
                    "(schema: docs/check-gains.md)")
     p.add_argument("--markdown", metavar="FILE", help="write the report as Markdown")
-    p.add_argument("--samples", type=_positive_int, default=None,
+    p.add_argument("--samples", type=int_at_least(10), default=None,
                    help="random samples per figure (default: estimation.samples)")
     p.add_argument("--seed", type=_int, default=None, help="sampler seed "
                    "(default: estimation.seed)")

@@ -20,6 +20,7 @@ __all__ = [
     "COMMAND_EXIT_CODES",
     "add_config_command",
     "StageProgress",
+    "int_at_least",
     "exit_epilog",
     "HelpFormatter",
     "add_common_options",
@@ -99,6 +100,24 @@ def add_common_options(parser: argparse.ArgumentParser, *, top_level: bool = Fal
         parser.add_argument("--traceback", action="store_true", default=default,
                             help="on an internal error, print the Python traceback instead of "
                             "writing it to a file")
+
+
+def int_at_least(minimum: int = 1):
+    """argparse type: a whole number >= ``minimum`` (the one parser of the commands' counts)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"expected a whole number; received {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"expected a whole number >= {minimum}; "
+                                             f"received {value}")
+        return value
+
+    parse.__name__ = "whole number"  # argparse names the type in its messages
+    return parse
 
 
 def positive_float(text: str) -> float:

@@ -12,27 +12,16 @@ failed (every file is written first; the table marks the row), 4 the C compiler 
 
 from __future__ import annotations
 
-import argparse
 import json
 import shlex
 import sys
 import warnings
 from pathlib import Path
 
-from auvsym.cli.common import Stages, add_config_command, positive_float
+from auvsym.cli.common import Stages, add_config_command, int_at_least, positive_float
 from auvsym.errors import ConfigError, IntegrationError, UsageError
 
 __all__ = ["register"]
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer; received {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1; received {text}")
-    return value
 
 
 def register(subparsers) -> None:
@@ -53,7 +42,7 @@ def register(subparsers) -> None:
                    help="perturb the plant, e.g. mass=0.2,damping=0.3 (relative half-widths "
                    "of uniform draws; keys mass, damping); the controllers keep the nominal "
                    "model")
-    p.add_argument("--seeds", type=_positive_int, default=None, metavar="N",
+    p.add_argument("--seeds", type=int_at_least(1), default=None, metavar="N",
                    help="with --model-error: N perturbed plants, seeds 0..N-1 (default 1); the "
                    "table reports the worst case and the mean")
     p.add_argument("--settings", metavar="FILE",

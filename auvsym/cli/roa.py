@@ -20,7 +20,7 @@ import math
 import sys
 from pathlib import Path
 
-from auvsym.cli.common import add_config_command, positive_float
+from auvsym.cli.common import add_config_command, int_at_least, positive_float
 from auvsym.errors import ConfigError, IntegrationError, PredictionError, TrackingError
 
 __all__ = ["register", "parse_radii"]
@@ -45,25 +45,15 @@ def parse_radii(text: str) -> list[float]:
     return out
 
 
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number; received {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive number; received {text}")
-    return v
-
-
 def add_engine_options(p: argparse.ArgumentParser) -> None:
     """The options ``roa`` and ``sweep`` share: scheduler, workers, batch, simulation."""
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="`synchronous` (in this process), or a Dask scheduler address "
                    "(tcp://host:port); default: a local cluster, one single-threaded worker "
                    "process per core")
-    p.add_argument("--workers", type=_positive_int,
+    p.add_argument("--workers", type=int_at_least(1),
                    help="worker processes of the local cluster (default: one per core)")
-    p.add_argument("--batch", type=_positive_int,
+    p.add_argument("--batch", type=int_at_least(1),
                    help="simulations per task (default: about four tasks per worker)")
     p.add_argument("--horizon", type=positive_float, help="simulated time [s]")
     p.add_argument("--mode", choices=("continuous", "sampled"), help="controller mode")
@@ -83,7 +73,7 @@ def register(subparsers) -> None:
         "against the theorem's predictions (exit 5 on a contradiction; exit 6 when, in "
         "sampled mode, which the certificate does not cover, such a run does not converge).",
         out_help="output directory (created)")
-    p.add_argument("--samples", type=_positive_int, default=100, metavar="N",
+    p.add_argument("--samples", type=int_at_least(1), default=100, metavar="N",
                    help="runs per radius (default 100)")
     p.add_argument("--radii", type=parse_radii, metavar="R1,R2,...",
                    help="radii s (default: a geometric set around the certified radius, else "
@@ -92,7 +82,7 @@ def register(subparsers) -> None:
     p.add_argument("--check-json", metavar="FILE",
                    help="check-gains results (`auvsym check-gains --json`) instead of running "
                    "the check; refused if made for another config")
-    p.add_argument("--check-samples", type=_positive_int, metavar="N",
+    p.add_argument("--check-samples", type=int_at_least(1), metavar="N",
                    help="samples of the check-gains run when no --check-json is given "
                    "(default: the config's estimation.samples)")
     add_engine_options(p)

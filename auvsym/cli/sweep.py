@@ -15,8 +15,8 @@ import functools
 import sys
 from pathlib import Path
 
-from auvsym.cli.common import add_config_command, fmt_value, positive_float
-from auvsym.cli.roa import _positive_int, add_engine_options
+from auvsym.cli.common import add_config_command, fmt_value, int_at_least, positive_float
+from auvsym.cli.roa import add_engine_options
 from auvsym.errors import ConfigError, IntegrationError
 
 __all__ = ["register", "check_point"]
@@ -36,14 +36,14 @@ def register(subparsers) -> None:
         out_help="output directory (created)")
     p.add_argument("--grid", action="append", required=True, metavar="NAME=V1,V2,...",
                    help="a gain axis: k1, ks, alpha or beta with its values (repeatable)")
-    p.add_argument("--samples", type=_positive_int, metavar="N",
+    p.add_argument("--samples", type=int_at_least(1), metavar="N",
                    help="random initial states per point, at --radius")
     p.add_argument("--radius", type=positive_float, metavar="S",
                    help="radius s of Theorem 2 of the random initial states")
     p.add_argument("--seed", type=int, default=0, help="seed of the random directions")
     p.add_argument("--check", action="store_true",
                    help="also run check-gains at every grid point (reduced samples)")
-    p.add_argument("--check-samples", type=_positive_int, default=CHECK_SAMPLES, metavar="N",
+    p.add_argument("--check-samples", type=int_at_least(1), default=CHECK_SAMPLES, metavar="N",
                    help=f"samples of each check-gains run (default {CHECK_SAMPLES})")
     add_engine_options(p)
     p.set_defaults(func=_run)

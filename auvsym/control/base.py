@@ -100,7 +100,7 @@ class Controller(ABC):
 
         Default: tau from the sample (held), ``x_c_next = x_c + dt x_c_dot``.
         """
-        _check_dt(dt)
+        check_dt(dt)
         ins = self.symbols()
         tau, x_c_dot, e1, e2 = self.law()(*ins)
         return ca.Function(f"{self.name}_step", list(ins), [tau, ins[3] + dt * x_c_dot, e1, e2],
@@ -112,7 +112,7 @@ class Controller(ABC):
                 "parameter_size": self.param_layout.size}
 
 
-def _check_dt(dt: float) -> None:
+def check_dt(dt: float) -> None:
     if not dt > 0:
         raise ValueError(f"controller step: `dt` must be positive; received {dt}")
 

@@ -29,7 +29,7 @@ import casadi as ca
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
-from auvsym.control.base import LAW_INPUTS, STEP_OUTPUTS, Controller, _check_dt, register_controller
+from auvsym.control.base import LAW_INPUTS, STEP_OUTPUTS, Controller, check_dt, register_controller
 from auvsym.control.baselines import linear_part, validated_settings, vector6
 from auvsym.layout import Layout, per_axis
 from auvsym.model import kinematics as kin
@@ -100,7 +100,7 @@ class PID(Controller):
 
     def step(self, dt: float) -> ca.Function:
         """tau from the sample (held); ``I_next = clip(I + dt e1, -I_max, I_max)``."""
-        _check_dt(dt)
+        check_dt(dt)
         ins = self.symbols()
         tau, integral, lim, e1, e2 = self._parts(*ins)
         nxt = ca.fmin(ca.fmax(integral + dt * e1, -lim), lim)

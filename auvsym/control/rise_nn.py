@@ -26,7 +26,7 @@ from auvsym.control.base import (
     LAW_INPUTS,
     STEP_OUTPUTS,
     Controller,
-    _check_dt,
+    check_dt,
     register_controller,
 )
 from auvsym.layout import Layout, per_axis
@@ -213,7 +213,7 @@ class RiseNN(Controller):
         """
         if rule != "euler":
             raise ValueError(f"controller step: unknown rule `{rule}`; expected euler")
-        _check_dt(dt)
+        check_dt(dt)
         ins = self.symbols()
         eta, nu, jet, x_c, p_c = ins
         tau, x_c_dot, e1, e2 = self._expressions(eta, nu, jet, x_c, p_c,

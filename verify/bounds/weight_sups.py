@@ -56,11 +56,11 @@ from auvsym.verify.sampling import (
     Block,
     Domain,
     SupEstimate,
-    _split,
     estimate_figure,
     estimate_window,
     local_max,
     local_problem,
+    split_point,
 )
 
 __all__ = ["estimate", "weight_blocks", "nn_function", "structured_estimate",
@@ -425,7 +425,7 @@ def structured_estimate(problem, traj, F: ca.Function, blocks: list[Block], name
             except (ValueError, RuntimeError):
                 continue
             runs += 1
-            pt = _split(x, inner)
+            pt = split_point(x, inner)
             y = np.asarray(F(*pt), float).ravel()
             if np.all(np.isfinite(y)) and float(np.linalg.norm(y)) > values[k]:
                 points[k], values[k] = pt, float(np.linalg.norm(y))
