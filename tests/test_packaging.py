@@ -39,7 +39,7 @@ def test_expected_files_cover_modules_and_package_data():
     """The expected list itself: the three folders' modules and the data files."""
     want = expected_wheel_files()
     assert {"auvsym/__init__.py", "auvsym/verify/__init__.py", "auvsym/sim/__init__.py",
-            "auvsym/verify/bounds.py", "auvsym/sim/closed_loop.py", "auvsym/py.typed",
+            "auvsym/verify/bounds/__init__.py", "auvsym/sim/closed_loop.py", "auvsym/py.typed",
             "auvsym/model/vehicles/data/bluerov2_heavy.yaml",
             "auvsym/export/templates/Makefile.in"} <= want
     assert not any(n.startswith(("verify/", "sim/")) for n in want)
