@@ -21,9 +21,11 @@ import traceback
 import uuid
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 __all__ = ["Engine", "MapResult", "TaskFailure"]
+
+_E = TypeVar("_E", bound="Engine")
 
 
 # ---------------------------------------------------------------------- engine
@@ -151,7 +153,7 @@ class Engine:
             return f"LocalCluster ({self.n_workers} single-threaded worker processes)"
         return f"{self.scheduler} ({self.n_workers} worker threads)"
 
-    def __enter__(self) -> Engine:
+    def __enter__(self: _E) -> _E:
         if self.synchronous:
             return self
         try:

@@ -22,6 +22,7 @@ from auvsym.verify.registry import (
     BoundSpec,
     Labelled,
     Progress,
+    ProgressEvents,
     Registry,
     Stage,
     Validation,
@@ -98,7 +99,7 @@ def _with_gains(problem: Any, alpha: float, beta: float) -> Any:
 def check_gains(problem: Any, *, samples: int | None = None, seed: int | None = None,
                 multistart: int | None = None, decide_on: str = "euclidean",
                 certify: bool = True, suggest: bool = True, compile: bool = True,
-                progress: Progress | None = None,
+                progress: ProgressEvents | None = None,
                 registry: Registry | None = None) -> CheckResult:
     """Estimate the bounds, check (35) and suggest gains that satisfy it.
 
@@ -122,14 +123,15 @@ def check_gains(problem: Any, *, samples: int | None = None, seed: int | None = 
     evaluator = Evaluator(settings.compile)
     again = registry.plan(problem, reuse=True) if suggest else ()
     progress.plan([s.name for s in registry.plan(problem)] + [s.name + SUGGESTED for s in again])
-    run = dict(settings=settings, registry=registry, evaluator=evaluator)
-    bounds = estimate_bounds(problem, progress=progress, **run)
+    bounds = estimate_bounds(problem, settings, progress=progress, registry=registry,
+                             evaluator=evaluator)
     verdict = check(problem, bounds, decide_on)
     suggested = dict(verdict.suggested)
     if suggest:
         a = suggested["alpha"]
         p2 = _with_gains(problem, a, suggested["beta"])
-        b2 = estimate_bounds(p2, reuse=bounds, progress=Labelled(progress, SUGGESTED), **run)
+        b2 = estimate_bounds(p2, settings, reuse=bounds, progress=Labelled(progress, SUGGESTED),
+                             registry=registry, evaluator=evaluator)
         f = b2.figures
         beta = SUGGEST_MARGIN * (f["zeta1"].value + f["zeta2"].value +
                                  (f["zeta3"].value + f["zeta4"].value) / a)

@@ -32,7 +32,7 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, replace
 from functools import partial
-from typing import Any
+from typing import Any, Protocol, cast
 
 from auvsym.verify import bounds as bd
 from auvsym.verify import rho as rh
@@ -41,7 +41,7 @@ from auvsym.verify.figures import Bounds, Curve, Figure
 from auvsym.verify.sampling import Evaluator
 
 __all__ = ["Validation", "BoundSpec", "Stage", "Registry", "Progress", "DEFAULT_REGISTRY",
-           "STATISTICS", "estimate_bounds"]
+           "STATISTICS", "estimate_bounds", "ProgressEvents"]
 
 #: The statistics a :class:`Validation` may name (computed by ``auvsym.sim.validate`` on the
 #: simulated signals; ``params`` as listed).
@@ -212,6 +212,16 @@ def _insert(items: tuple, item, before: str | None, names: list[str]) -> tuple:
     return (*items[:i], item, *items[i:])
 
 
+class ProgressEvents(Protocol):
+    """What receives a check's stage events (:class:`Progress` and the CLI's bar alike)."""
+
+    def plan(self, stages: Sequence[str]) -> None: ...
+
+    def begin(self, stage: str) -> None: ...
+
+    def end(self, stage: str) -> None: ...
+
+
 class Progress:
     """Stage events of a check: ``plan`` (every stage label, once, before the first),
     ``begin`` and ``end`` of each stage. This base class ignores them."""
@@ -230,7 +240,7 @@ class Progress:
 class Labelled(Progress):
     """Forwards to ``inner`` with ``suffix`` appended to every label."""
 
-    inner: Progress
+    inner: ProgressEvents
     suffix: str = ""
 
     def plan(self, stages: Sequence[str]) -> None:
@@ -315,7 +325,7 @@ DEFAULT_REGISTRY = Registry(
 def estimate_bounds(problem: Any, settings: BoundSettings | None = None, gains: dict | None = None,
                     reuse: Bounds | None = None, *, registry: Registry | None = None,
                     evaluator: Evaluator | None = None,
-                    progress: Progress | None = None) -> Bounds:
+                    progress: ProgressEvents | None = None) -> Bounds:
     """Every figure of ``registry`` (default :data:`DEFAULT_REGISTRY`: docs/formulation.md
     section 6) for ``problem`` and ``gains`` (default the problem's).
 
@@ -351,8 +361,8 @@ def estimate_bounds(problem: Any, settings: BoundSettings | None = None, gains: 
         progress.end(stage.name)
     done = [s for s in registry if s.key in results]
     return Bounds(
-        figures={s.key: results[s.key] for s in done if s.kind == "figure"},
-        curves={s.key: results[s.key] for s in done if s.kind == "curve"},
+        figures={s.key: cast(Figure, results[s.key]) for s in done if s.kind == "figure"},
+        curves={s.key: cast(Curve, results[s.key]) for s in done if s.kind == "curve"},
         trajectory_sups=reported,
         assumptions=list(reuse.assumptions) if reuse is not None
         else bd.assumptions(problem, ctx.shared, settings),

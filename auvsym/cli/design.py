@@ -71,7 +71,7 @@ def _run(args: argparse.Namespace) -> int:
     if res.feasible:
         import yaml
 
-        data = dict(res.config)
+        data = dict(res.config or {})
         if "vehicle" in data:
             data["vehicle"] = _vehicle_path(data["vehicle"], Path(args.config).resolve().parent,
                                             Path(args.write_config).parent)

@@ -248,7 +248,7 @@ def _cmd_simulate(args) -> int:
         print(f"auvsym: note: theorem checks skipped: Theorem 2 is about the rise_nn controller "
               f"(controller.type is `{problem.controller.name}`)", file=sys.stderr)
     elif not args.no_validate:
-        from auvsym.sim import validate
+        import auvsym.sim.validate as validate
 
         start = time.perf_counter()
         check, source = _load_check(args, problem)

@@ -3,7 +3,7 @@ closed-loop equation where tau_d depends on nu (docs/derivation.md D11)."""
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import casadi as ca
 import numpy as np
@@ -118,7 +118,8 @@ def certify_n_d(ctx: BoundContext, _shared: None, per_traj: list[NdTrajectory], 
                  "z_norm": float(np.linalg.norm(est.where["z"]))}
         members.append(Member(nt.trajectory, est.value, cert.upper, cert.method, where,
                               est.components, cert.components,
-                              cert.t_domain or lift.horizon_domain(nt.blocks[0].hi[0])))
+                              cert.t_domain or lift.horizon_domain(
+                                  cast(np.ndarray, nt.blocks[0].hi)[0])))
     best = max(per_traj, key=lambda nt: nt.estimate.value)
     value, fdv = best.estimate.value, best.f_d_norm
     k = "" if order == 0 else "d"
