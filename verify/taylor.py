@@ -412,22 +412,9 @@ class BallTaylor:
         """The model on K columns: ``lo``, ``hi`` (n_x, K) the box of x (its z entries are
         ignored: z ranges over the ball of radius ``s[k]``, (K,))."""
         out, K = self._run(lo, hi, s)
-        m, n = self.m, self.n_z
-        c_lo, c_hi = np.zeros((m, K)), np.zeros((m, K))
-        a_lo, a_hi = np.zeros((m, n, K)), np.zeros((m, n, K))
-        Q = np.zeros((m, K))
-        ok = np.ones(K, bool)
-        for i, v in enumerate(out):
-            if v is None:
-                continue
-            if isinstance(v, _P):
-                c_lo[i], c_hi[i] = v.lo, v.hi
-            else:
-                c_lo[i], c_hi[i], a_lo[i], a_hi[i], Q[i] = v.clo, v.chi, v.alo, v.ahi, v.Q
-            ok &= ~v.bad
-        fin = (np.all(np.isfinite(a_lo), axis=(0, 1)) & np.all(np.isfinite(a_hi), axis=(0, 1))
-               & np.all(np.isfinite(Q), axis=0))
-        return TaylorEnclosure(c_lo, c_hi, a_lo, a_hi, Q, ok & fin)
+        n = self.n_z
+        f, ok = _gather(out, K, {"clo": (), "chi": (), "alo": (n,), "ahi": (n,), "Q": ()})
+        return TaylorEnclosure(f["clo"], f["chi"], f["alo"], f["ahi"], f["Q"], ok)
 
     def _run(self, lo, hi, s):
         lo, hi = np.asarray(lo, float), np.asarray(hi, float)
@@ -460,6 +447,28 @@ class BallTaylor:
                     v = self._refused(K)
                 work[o_[0]] = v
         return out, K
+
+
+def _gather(out, K: int, shapes: dict[str, tuple]) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """The output rows' models stacked field by field, each (m, *shape, K): a row that is a
+    plain interval gives its c (``clo``, ``chi``) and zeros elsewhere, a row never computed
+    zeros. Also the columns where no row was refused and every field but c is finite."""
+    m = len(out)
+    f = {k: np.zeros((m, *shape, K)) for k, shape in shapes.items()}
+    ok = np.ones(K, bool)
+    for i, v in enumerate(out):
+        if v is None:
+            continue
+        if isinstance(v, _P):
+            f["clo"][i], f["chi"][i] = v.lo, v.hi
+        else:
+            for k in shapes:
+                f[k][i] = getattr(v, k)
+        ok &= ~v.bad
+    for k, a in f.items():
+        if k not in ("clo", "chi"):
+            ok &= np.all(np.isfinite(a), axis=tuple(range(a.ndim - 1)))
+    return f, ok
 
 
 def ratio_bounds(enc: TaylorEnclosure, s, matrix_norm) -> np.ndarray:
@@ -713,25 +722,11 @@ class SecondOrderTaylor(BallTaylor):
 
     def evaluate(self, lo, hi, s) -> SecondOrderEnclosure:  # type: ignore[override]
         out, K = self._run(lo, hi, s)
-        m, n = self.m, self.n_z
-        c_lo, c_hi = np.zeros((m, K)), np.zeros((m, K))
-        a_lo, a_hi = np.zeros((m, n, K)), np.zeros((m, n, K))
-        B_lo, B_hi = np.zeros((m, n, n, K)), np.zeros((m, n, n, K))
-        R = np.zeros((m, K))
-        ok = np.ones(K, bool)
-        for i, v in enumerate(out):
-            if v is None:
-                continue
-            if isinstance(v, _P):
-                c_lo[i], c_hi[i] = v.lo, v.hi
-            else:
-                c_lo[i], c_hi[i], a_lo[i], a_hi[i] = v.clo, v.chi, v.alo, v.ahi
-                B_lo[i], B_hi[i], R[i] = v.Blo, v.Bhi, v.R
-            ok &= ~v.bad
-        fin = (np.all(np.isfinite(a_lo), axis=(0, 1)) & np.all(np.isfinite(a_hi), axis=(0, 1))
-               & np.all(np.isfinite(B_lo), axis=(0, 1, 2))
-               & np.all(np.isfinite(B_hi), axis=(0, 1, 2)) & np.all(np.isfinite(R), axis=0))
-        return SecondOrderEnclosure(c_lo, c_hi, a_lo, a_hi, B_lo, B_hi, R, ok & fin)
+        n = self.n_z
+        f, ok = _gather(out, K, {"clo": (), "chi": (), "alo": (n,), "ahi": (n,),
+                                 "Blo": (n, n), "Bhi": (n, n), "R": ()})
+        return SecondOrderEnclosure(f["clo"], f["chi"], f["alo"], f["ahi"], f["Blo"], f["Bhi"],
+                                    f["R"], ok)
 
 
 def second_order_ratio_bounds(enc: SecondOrderEnclosure, s, matrix_norm) -> np.ndarray:
