@@ -65,6 +65,7 @@ def closed_form_A(k1=K1, alpha=ALPHA, m=M_TOY, d=D_TOY) -> np.ndarray:
                       (k1 + alpha) * M - D])
 
 
+@pytest.mark.slow  # fast representative: tests/test_rho.py's closed-form tightness test
 def test_rho_bound_and_estimate_approach_the_closed_form_at_small_radii():
     problem = auvsym.build_problem(hold_config([0] * 6, R_op=6e-4))
     b = estimate_bounds(problem, BoundSettings(samples=3000, multistart=4))

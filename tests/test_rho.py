@@ -258,6 +258,7 @@ def test_structured_starts_lie_in_the_ball_and_reach_the_linearisation():
         assert best >= a2 * (1 - 1e-2), (best, a2)
 
 
+@pytest.mark.slow  # fast representative: tests/test_taylor.py (the models against sampling)
 def test_taylor_bound_of_h_on_bluerov_lies_above_fresh_random_ratios(monkeypatch):
     """The ball Taylor bounds of sup ||h(z)|| / ||z|| (h = S_dot + e2, verify/taylor.py, the
     first- and second-order models, per time piece) on the BlueROV2 station config, where h
