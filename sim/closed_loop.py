@@ -70,7 +70,7 @@ class DiagnosedLoop(ClosedLoop):
         an = self.problem.analysis
         if an is not None:
             es = an.error_system
-            sg = an.signals(self, t, x, p, law=(tau, None, e1, e2), x_dot=x_dot)
+            sg = an.signals(self, t, x, p, jet=jet, errors=(e1, e2), x_dot=x_dot)
             r, gains = sg.r, sg.gains
             r_dot = ca.jtimes(r, x, x_dot) + ca.jacobian(r, t)
             N_d, N_d_dot = es.N_d_function(t, e1, e2, r, r_dot, jet, gains.p)[0:2]

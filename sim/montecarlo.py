@@ -269,7 +269,7 @@ class Kernel:
         _, _, e1, e2 = loop.controller.law()(eta, nu, jet, x_c, p_c)
         an = pb.analysis
         if an is not None:
-            r = an.signals(loop, t, x, p, law=(None, None, e1, e2)).r
+            r = an.signals(loop, t, x, p, jet=jet, errors=(e1, e2)).r
             z = ca.vertcat(e1, e2, r)
         else:
             z = ca.vertcat(e1, e2)

@@ -96,14 +96,17 @@ class RiseAnalysis:
         nu_d_dot = self.error_system.nu_d_function(e1, e2, jet, g)[1]
         return filtered(nu_d_dot - nu_dot, e2, GAINS.get(g, "alpha"))
 
-    def signals(self, loop, t, x, p, law=None, x_dot=None) -> LoopSignals:
+    def signals(self, loop, t, x, p, *, jet=None, errors=None, x_dot=None) -> LoopSignals:
         """e1, e2 (the controller's), x_dot, nu_dot (the loop's continuous dynamics) and r at
-        symbolic (t, x, p) of ``loop`` (a :class:`~auvsym.closed_loop.ClosedLoop`); ``law``
-        (the controller law's outputs) and ``x_dot`` at (t, x, p) when the caller has them."""
+        symbolic (t, x, p) of ``loop`` (a :class:`~auvsym.closed_loop.ClosedLoop`); ``jet``,
+        ``errors`` (e1, e2 of the controller's law) and ``x_dot`` at (t, x, p) when the caller
+        has them, so that the graph holds each once."""
         eta, nu, x_c, _, p_c = loop.split(x, p)
-        jet = loop.jet(t, p)
-        _, _, e1, e2 = law if law is not None else \
-            loop.controller.law()(eta, nu, jet, x_c, p_c)
+        if jet is None:
+            jet = loop.jet(t, p)
+        if errors is None:
+            errors = loop.controller.law()(eta, nu, jet, x_c, p_c)[2:4]
+        e1, e2 = errors
         if x_dot is None:
             x_dot = loop.ode(t, x, p)
         nu_dot = loop.state_layout.get(x_dot, "plant.nu")
