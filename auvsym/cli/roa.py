@@ -20,7 +20,8 @@ import math
 import sys
 from pathlib import Path
 
-from auvsym.cli.common import add_config_command, int_at_least, positive_float
+from auvsym.cli.common import add_config_command, int_at_least
+from auvsym.cli.study import add_engine_options, open_study, write_study
 from auvsym.errors import ConfigError, IntegrationError, PredictionError, TrackingError
 
 __all__ = ["register", "parse_radii"]
@@ -43,24 +44,6 @@ def parse_radii(text: str) -> list[float]:
     if not out:
         raise argparse.ArgumentTypeError("expected at least one radius")
     return out
-
-
-def add_engine_options(p: argparse.ArgumentParser) -> None:
-    """The options ``roa`` and ``sweep`` share: scheduler, workers, batch, simulation."""
-    p.add_argument("--scheduler", metavar="ADDRESS",
-                   help="`synchronous` (in this process), or a Dask scheduler address "
-                   "(tcp://host:port); default: a local cluster, one single-threaded worker "
-                   "process per core")
-    p.add_argument("--workers", type=int_at_least(1),
-                   help="worker processes of the local cluster (default: one per core)")
-    p.add_argument("--batch", type=int_at_least(1),
-                   help="simulations per task (default: about four tasks per worker)")
-    p.add_argument("--horizon", type=positive_float, help="simulated time [s]")
-    p.add_argument("--mode", choices=("continuous", "sampled"), help="controller mode")
-    p.add_argument("--trajectory", type=int, default=0, metavar="INDEX",
-                   help="index of the trajectory in the config (default 0)")
-    p.add_argument("--no-compile", action="store_true",
-                   help="run CasADi's virtual machine instead of compiled C")
 
 
 def register(subparsers) -> None:
@@ -113,22 +96,19 @@ def load_check(args, problem) -> tuple[dict | None, str]:
 
 
 def _run(args) -> int:
-    from auvsym._io import check_outputs, staged_dir
+    from auvsym._io import check_outputs
     from auvsym.cli.simulate import read_check_json
-    from auvsym.sim.montecarlo import Engine, KernelSettings, ProblemSource, problem_for
+    from auvsym.sim.montecarlo import Engine
     from auvsym.sim.roa import run_roa, write_outputs
 
     check_outputs(dirs=[("--out", args.out)],
                   inputs=[("config file", args.config), ("--check-json", args.check_json)])
     if args.check_json:
         args.check_data = read_check_json(args.check_json)
-    source = ProblemSource.of(args.config)
-    problem = problem_for(source)
+    source, problem, settings = open_study(args)
     if problem.analysis is None:
         raise ConfigError(f"roa: the radius of Theorem 2 is defined for the `rise_nn` "
                           f"controller; controller.type is `{problem.controller.name}`")
-    settings = KernelSettings.resolve(problem, args.trajectory, horizon=args.horizon,
-                                      mode=args.mode, compile=not args.no_compile)
     if args.check_json:  # refused before the scheduler is contacted
         load_check(args, problem)
     with Engine(args.scheduler, args.workers, quiet=args.quiet) as engine:
@@ -136,10 +116,7 @@ def _run(args) -> int:
         result = run_roa(source, engine, settings, samples=args.samples, radii=args.radii,
                          seed=args.seed, check=check, check_source=check_source,
                          batch=args.batch)
-    out = Path(args.out)
-    with staged_dir(out) as stage:
-        write_outputs(stage, result)
-    print_table(result, out)
+    out = write_study(args, result, write_outputs, print_table)
     for c in result["contradictions"]:
         print(f"auvsym: CONTRADICTION: run {c['run_index']} at radius {c['radius']:.6g} (seed "
               f"{c['seed']}, s = {c['s']:.6g}, eta(0) = {_vec(c['eta0'])}, nu(0) = "

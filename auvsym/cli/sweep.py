@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 from auvsym.cli.common import add_config_command, fmt_value, int_at_least, positive_float
-from auvsym.cli.roa import add_engine_options
+from auvsym.cli.study import add_engine_options, open_study, write_study
 from auvsym.errors import ConfigError, IntegrationError
 
 __all__ = ["register", "check_point"]
@@ -71,8 +71,8 @@ def check_point(ctx: tuple, point: dict) -> dict:
 
 
 def _run(args) -> int:
-    from auvsym._io import check_outputs, staged_dir
-    from auvsym.sim.montecarlo import Engine, KernelSettings, ProblemSource, problem_for
+    from auvsym._io import check_outputs
+    from auvsym.sim.montecarlo import Engine
     from auvsym.sim.sweep import parse_grid, run_sweep, write_outputs
 
     check_outputs(dirs=[("--out", args.out)], inputs=[("config file", args.config)])
@@ -80,20 +80,14 @@ def _run(args) -> int:
     if (args.samples is None) != (args.radius is None):
         raise ConfigError("sweep: --samples N and --radius S go together (N random initial "
                           "states at radius S)")
-    source = ProblemSource.of(args.config)
-    problem = problem_for(source)
-    settings = KernelSettings.resolve(problem, args.trajectory, horizon=args.horizon,
-                                      mode=args.mode, compile=not args.no_compile)
+    source, _problem, settings = open_study(args)
     check_fn = functools.partial(check_point, (source, args.check_samples)) if args.check \
         else None
     with Engine(args.scheduler, args.workers, quiet=args.quiet) as engine:
         result = run_sweep(source, engine, settings, grid=grid, samples=args.samples or 0,
                            radius=args.radius, seed=args.seed, check_fn=check_fn,
                            batch=args.batch)
-    out = Path(args.out)
-    with staged_dir(out) as stage:
-        write_outputs(stage, result)
-    print_table(result, out)
+    out = write_study(args, result, write_outputs, print_table)
     for f in result["failed_tasks"]:
         print(f"auvsym: {f['kind']} task {f['task']} failed for good ({len(f['items'])} "
               f"item(s) lost): {f['error']}", file=sys.stderr)

@@ -26,7 +26,6 @@ method builds a CasADi expression from the caller's SX or MX symbols with CasADi
 
 from __future__ import annotations
 
-import itertools
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -38,7 +37,13 @@ import numpy as np
 
 from auvsym.errors import ConfigError, ModelError
 from auvsym.layout import VELOCITY_NAMES, WRENCH_NAMES
-from auvsym.model.vehicles.common import as_column, readonly, restoring_expr, skew
+from auvsym.model.vehicles.common import (
+    VehicleForm,
+    as_column,
+    readonly,
+    restoring_expr,
+    skew,
+)
 
 __all__ = [
     "VELOCITIES",
@@ -91,7 +96,6 @@ REQUIRED_CONSTANTS: dict[str, tuple[str, tuple[int, ...], str]] = {
 #: Relative asymmetry of M below which it is symmetrised; above it M is refused.
 SYMMETRY_RTOL = 1e-12
 
-_SYMBOL_COUNTER = itertools.count()
 _FACTOR_RE = re.compile(r"^\s*abs\(\s*([A-Za-z_]\w*)\s*\)\s*$")
 
 
@@ -196,7 +200,7 @@ def _as_column(x, name: str):
     return as_column(x, name, "Vehicle")
 
 
-class Vehicle:
+class Vehicle(VehicleForm):
     """A vehicle of the ``derivatives`` model form: constant M and the vector n(nu, eta).
 
     Parameters
@@ -234,9 +238,7 @@ class Vehicle:
     has_matrices = False
 
     def __init__(self, data: VehicleData):
-        self.name = data.name
-        self.description = data.description
-        self.sources = tuple(data.sources)
+        self._take_identity(data)
         self.hull_terms = tuple(data.hull_terms)
         self.added_mass_terms = tuple(data.added_mass)
         missing = [k for k in REQUIRED_CONSTANTS if k not in data.constants]
@@ -269,11 +271,10 @@ class Vehicle:
 
         self.M_RB = self._readonly(self._rigid_body_mass())
         self.M_A = self._readonly(self._added_mass())
-        self.M = self._readonly(self._check_mass(self.M_RB + self.M_A))
-        eig = np.linalg.eigvalsh(self.M)
-        self.M_eigenvalues = self._readonly(eig)
-        self.m_low, self.m_high = float(eig[0]), float(eig[-1])
-        self._tag = f"{re.sub(r'[^A-Za-z0-9_]', '_', self.name)}_{next(_SYMBOL_COUNTER)}"
+        self._set_mass_matrix(self._check_symmetry(self.M_RB + self.M_A), advice=(
+            "check `added_mass` (M_A = -r_3 T A' T, so diagonal derivatives such as Xudot must "
+            "be negative or small) and `constants.inertia` (Ix, Iy, Iz, Ixy, Iyz, Ixz), "
+            "`constants.W`, `constants.r_g`"))
 
     _readonly = staticmethod(readonly)
 
@@ -305,7 +306,7 @@ class Vehicle:
         T = np.diag([1.0, 1.0, 1.0, self.L, self.L, self.L])
         return -self.r_k(3) * T @ A @ T
 
-    def _check_mass(self, M: np.ndarray) -> np.ndarray:
+    def _check_symmetry(self, M: np.ndarray) -> np.ndarray:
         scale = float(np.max(np.abs(M)))
         asym = np.abs(M - M.T)
         rel = float(np.max(asym)) / scale if scale > 0 else 0.0
@@ -318,15 +319,6 @@ class Vehicle:
                 f"(relative asymmetry {rel:.3g} > {SYMMETRY_RTOL:g}): M[{i},{j}] = {M[i, j]:.6g} "
                 f"but M[{j},{i}] = {M[j, i]:.6g}; the added-mass derivatives `{a}` and `{b}` "
                 f"must agree after scaling by T = diag(1, 1, 1, L, L, L)"
-            )
-        M = 0.5 * (M + M.T)
-        eig = np.linalg.eigvalsh(M)
-        if eig[0] <= 0.0:
-            raise ModelError(
-                f"vehicle `{self.name}`: M = M_RB + M_A is not positive definite: eigenvalues "
-                f"[{', '.join(f'{x:.6g}' for x in eig)}]; check `added_mass` (M_A = -r_3 T A' T, "
-                f"so diagonal derivatives such as Xudot must be negative or small) and "
-                f"`constants.inertia` (Ix, Iy, Iz, Ixy, Iyz, Ixz), `constants.W`, `constants.r_g`"
             )
         return M
 
@@ -461,16 +453,6 @@ class Vehicle:
         return ca.Function("C_RB", [nu], [self.C_RB_expr(nu)], ["nu"], ["C_RB"])
 
     # ------------------------------------------------------------------ numeric evaluation
-    @staticmethod
-    def _vec6(x, name: str, where: str) -> np.ndarray:
-        a = np.asarray(x, dtype=float)
-        if a.shape not in ((6,), (6, 1)):
-            raise ConfigError(f"{where}: `{name}` must have shape (6,); received shape {a.shape}")
-        a = a.reshape(6)
-        if not np.all(np.isfinite(a)):
-            raise ConfigError(f"{where}: `{name}` contains NaN or inf: {a.tolist()}")
-        return a
-
     def n(self, nu, eta) -> np.ndarray:
         """Evaluate n(nu, eta) numerically.
 

@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import itertools
+import re
 from typing import Annotated, Any
 
 import casadi as ca
@@ -12,8 +14,59 @@ from pydantic import BeforeValidator
 from auvsym.config.errors import suggest
 from auvsym.errors import ConfigError, ModelError
 
-__all__ = ["build_named", "readonly", "skew", "as_column", "restoring_expr", "number", "Number",
-           "check_source"]
+__all__ = ["build_named", "readonly", "VehicleForm", "skew", "as_column",
+           "restoring_expr", "number", "Number", "check_source"]
+
+
+_SYMBOL_COUNTER = itertools.count()
+
+
+class VehicleForm:
+    """What every vehicle form sets up alike: its identity (``name``, ``description``,
+    ``sources`` and ``_tag``, the name made an identifier plus a number no other vehicle of
+    this process has, so the CasADi symbols of two vehicles never share a name), its mass
+    matrix with the spectrum, and the check of a numeric 6-vector argument."""
+
+    name: str
+    description: str
+    sources: tuple
+    _tag: str
+    M: np.ndarray
+    M_eigenvalues: np.ndarray
+    m_low: float
+    m_high: float
+
+    def _take_identity(self, data) -> None:
+        self.name = data.name
+        self.description = data.description
+        self.sources = tuple(data.sources)
+        self._tag = f"{re.sub(r'[^A-Za-z0-9_]', '_', data.name)}_{next(_SYMBOL_COUNTER)}"
+
+    def _set_mass_matrix(self, M: np.ndarray, advice: str = "") -> None:
+        """Symmetrise M and set ``M``, ``M_eigenvalues``, ``m_low``, ``m_high`` (read-only).
+
+        Raises ModelError naming the vehicle when M is not positive definite; ``advice`` ends
+        the message (which keys of the file to check).
+        """
+        M = 0.5 * (M + M.T)
+        eig = np.linalg.eigvalsh(M)
+        if eig[0] <= 0.0:
+            raise ModelError(
+                f"vehicle `{self.name}`: M = M_RB + M_A is not positive definite: eigenvalues "
+                f"[{', '.join(f'{x:.6g}' for x in eig)}]" + (f"; {advice}" if advice else ""))
+        self.M = readonly(M)
+        self.M_eigenvalues = readonly(eig)
+        self.m_low, self.m_high = float(eig[0]), float(eig[-1])
+
+    @staticmethod
+    def _vec6(x, name: str, where: str) -> np.ndarray:
+        a = np.asarray(x, dtype=float)
+        if a.shape not in ((6,), (6, 1)):
+            raise ConfigError(f"{where}: `{name}` must have shape (6,); received shape {a.shape}")
+        a = a.reshape(6)
+        if not np.all(np.isfinite(a)):
+            raise ConfigError(f"{where}: `{name}` contains NaN or inf: {a.tolist()}")
+        return a
 
 
 def readonly(a) -> np.ndarray:

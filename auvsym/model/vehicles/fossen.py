@@ -70,9 +70,7 @@ matrix is computed from the geometry (:mod:`auvsym.model.actuation`).
 
 from __future__ import annotations
 
-import itertools
 import math
-import re
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any, Literal
@@ -81,10 +79,11 @@ import casadi as ca
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from auvsym.errors import ConfigError, ModelError
+from auvsym.errors import ConfigError
 from auvsym.model.actuation import ThrusterSet
 from auvsym.model.vehicles.common import (
     Number,
+    VehicleForm,
     as_column,
     build_named,
     check_source,
@@ -102,8 +101,6 @@ __all__ = [
     "UNITS",
     "coriolis_from_mass_expr",
 ]
-
-_SYMBOL_COUNTER = itertools.count()
 
 #: The unit each quantity of the file must carry (exact strings).
 UNITS: dict[str, Any] = {
@@ -434,7 +431,7 @@ def coriolis_from_mass_expr(M: np.ndarray, nu):
     return ca.vertcat(ca.horzcat(Z, -Sa), ca.horzcat(-Sa, -Sb))
 
 
-class FossenVehicle:
+class FossenVehicle(VehicleForm):
     """A vehicle of the ``fossen`` form (satisfies
     :class:`~auvsym.model.vehicles.registry.VehicleModel`, ``has_matrices = True``).
 
@@ -464,9 +461,7 @@ class FossenVehicle:
     has_matrices = True
 
     def __init__(self, data: FossenData):
-        self.name = data.name
-        self.description = data.description
-        self.sources = tuple(data.sources)
+        self._take_identity(data)
         self.mass = float(data.mass)
         self.gravity = float(data.gravity)
         self.density = float(data.density)
@@ -480,18 +475,10 @@ class FossenVehicle:
         self.d_quadratic = readonly(data.damping_quadratic)
         self.M_RB = readonly(self._rigid_body_mass())
         self.M_A = readonly(data.added_mass)
-        M = self.M_RB + self.M_A
-        eig = np.linalg.eigvalsh(0.5 * (M + M.T))
-        if eig[0] <= 0:
-            raise ModelError(f"vehicle `{self.name}`: M = M_RB + M_A is not positive definite: "
-                             f"eigenvalues [{', '.join(f'{x:.6g}' for x in eig)}]")
-        self.M = readonly(0.5 * (M + M.T))
-        self.M_eigenvalues = readonly(eig)
-        self.m_low, self.m_high = float(eig[0]), float(eig[-1])
+        self._set_mass_matrix(self.M_RB + self.M_A)
         self.thrusters: ThrusterSet | None = data.thrusters
         self.allocation_matrix: np.ndarray | None = (
             None if data.thrusters is None else data.thrusters.allocation_matrix)
-        self._tag = f"{re.sub(r'[^A-Za-z0-9_]', '_', self.name)}_{next(_SYMBOL_COUNTER)}"
 
     def _rigid_body_mass(self) -> np.ndarray:
         """M_RB = [[m I3, -m S(r_g)], [m S(r_g), I_o]] about CO (Fossen 2021, section 3.3)."""
@@ -585,16 +572,6 @@ class FossenVehicle:
         return self._fn("g", self.g_expr, ("eta",))
 
     # ------------------------------------------------------------------ numeric
-    @staticmethod
-    def _vec6(x, name: str, where: str) -> np.ndarray:
-        a = np.asarray(x, dtype=float)
-        if a.shape not in ((6,), (6, 1)):
-            raise ConfigError(f"{where}: `{name}` must have shape (6,); received shape {a.shape}")
-        a = a.reshape(6)
-        if not np.all(np.isfinite(a)):
-            raise ConfigError(f"{where}: `{name}` contains NaN or inf: {a.tolist()}")
-        return a
-
     def _eval(self, fn: ca.Function, where: str, **args) -> np.ndarray:
         vals = [ca.DM(self._vec6(v, k, where)) for k, v in args.items()]
         return np.asarray(fn(*vals), dtype=float)
