@@ -49,9 +49,10 @@ import functools
 import io
 import json
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import numpy as np
@@ -68,6 +69,9 @@ from auvsym.sim.montecarlo import (
     problem_for,
 )
 from auvsym.sim.simulator import BufferedCall
+
+if TYPE_CHECKING:
+    from auvsym.verify.record import CheckRecord
 
 __all__ = [
     "RADIUS_FACTORS",
@@ -125,20 +129,19 @@ def default_radii(center: float) -> list[float]:
     return [float(center * f) for f in RADIUS_FACTORS]
 
 
-def certified_radius(check: dict | None) -> tuple[float | None, float | None]:
+def certified_radius(check: CheckRecord | None) -> tuple[float | None, float | None]:
     """(certified radius or None, the radius check-gains computed whatever its verdict).
 
     Certified: ``choices.region_of_attraction_radius`` when the verdict holds and is certain.
     """
-    if not check:
+    if check is None:
         return None, None
-    raw = (check.get("choices") or {}).get("region_of_attraction_radius")
+    raw = check.choice("region_of_attraction_radius")
     try:
         r = None if raw is None else float(raw)
     except (TypeError, ValueError):
         r = None
-    if check.get("verdict") == "holds" and check.get("certain") is True and r is not None \
-            and r > 0:
+    if check.certified and r is not None and r > 0:
         return r, r
     return None, r
 
@@ -393,7 +396,7 @@ def theorem_task(ctx: tuple, item: tuple) -> dict:
 
 # ---------------------------------------------------------------------- study
 def run_roa(source: ProblemSource, engine: Engine, settings: KernelSettings, *, samples: int,
-            radii: list[float] | None = None, seed: int = 0, check: dict | None = None,
+            radii: list[float] | None = None, seed: int = 0, check: CheckRecord | None = None,
             check_source: str = "", batch: int | None = None) -> dict:
     """The Monte Carlo region-of-attraction study (module docstring).
 
@@ -408,7 +411,7 @@ def run_roa(source: ProblemSource, engine: Engine, settings: KernelSettings, *, 
     radii : list of float, optional
         Default :func:`default_radii` around the certified radius, else the config's own s.
     seed : int
-    check : dict, optional
+    check : CheckRecord, optional
         check-gains' result (its JSON); gives the certified radius and the bounds the
         theorem checks compare with.
     check_source : str
@@ -460,8 +463,8 @@ def run_roa(source: ProblemSource, engine: Engine, settings: KernelSettings, *, 
                                     "check-gains' rho^-1(2 sqrt(lambda1 k_s)) for the configured "
                                     "gains: NOT certified (the verdict fails or is not certain)"),
         "check_source": check_source,
-        "check_verdict": None if check is None else {"verdict": check.get("verdict"),
-                                                     "certain": check.get("certain")},
+        "check_verdict": None if check is None else {"verdict": check.verdict,
+                                                     "certain": check.certain},
         "s_config": s_config,
         "s_floor": s_floor,
         "scheduler": engine.describe(),
@@ -597,8 +600,8 @@ def _outside_certificate(pb, settings, runs, cert, check) -> tuple[list[dict], d
         return [], None
     from auvsym.verify.sampled import sampled_condition
 
-    sec = check.get("sampled")
-    if not (isinstance(sec, dict) and sec.get("rate") is not None
+    sec = check.sampled
+    if not (isinstance(sec, Mapping) and sec.get("rate") is not None
             and math.isclose(float(sec["rate"]), float(settings.rate), rel_tol=1e-12)):
         sec = sampled_condition(pb, settings.rate)
     sampled = {k: sec.get(k) for k in ("rate", "dt", "fast_mode", "limit", "holds", "margin",

@@ -36,13 +36,18 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Mapping
 from functools import partial
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.integrate import cumulative_trapezoid
 
 from auvsym.analysis import proof
 from auvsym.analysis.ideal_weights import fit_output_layer, gammas, logistic
+
+if TYPE_CHECKING:
+    from auvsym.verify.record import CheckRecord
 
 __all__ = ["E1_THRESHOLD", "FINAL_WINDOW", "OUTCOMES", "DID_NOT_TRACK", "OUTSIDE", "validate",
            "judge", "not_tracking", "sampled_status", "ideal_weights"]
@@ -187,7 +192,7 @@ def _hook_row(key: str, fig: dict, bounds: dict, series: dict, warnings: list[st
     return _against(label, realized, against, key, warnings, region_ok=False)
 
 
-def validate(result, series: dict, check: dict | None, *, check_source: str = "",
+def validate(result, series: dict, check: CheckRecord | None, *, check_source: str = "",
              e1_threshold: float = E1_THRESHOLD, final_window: float = FINAL_WINDOW) -> dict:
     """The theorem table of a run.
 
@@ -196,9 +201,10 @@ def validate(result, series: dict, check: dict | None, *, check_source: str = ""
     result : SimResult
     series : dict
         From :func:`auvsym.sim.outputs.time_series`.
-    check : dict or None
-        check-gains' ``CheckResult.to_dict()`` (what ``auvsym.cli.check.run_check_gains``
-        returns, or its JSON); None skips what needs it.
+    check : CheckRecord or None
+        check-gains' result (``CheckResult.record()``, what
+        ``auvsym.cli.check.run_check_gains`` returns, or ``CheckRecord.from_json`` of its
+        JSON); None skips what needs it.
     check_source : str
         Where ``check`` came from, or why it is missing (shown in the table).
     e1_threshold, final_window : float
@@ -216,8 +222,8 @@ def validate(result, series: dict, check: dict | None, *, check_source: str = ""
     t = series["t"]
     warnings: list[str] = []
     rows = []
-    bounds = (check or {}).get("bounds", {})
-    verdict = (check or {}).get("verdict")
+    bounds = check.bounds if check is not None else {}
+    verdict = check.verdict if check is not None else None
     # Theorem 2 predicts P >= 0 and V non-increasing only when (35) holds for certain and the
     # run is the system the proof is about: no ocean current (outside tau_d's model) and the
     # commanded tau applied (no thruster saturated or scaled)
@@ -230,7 +236,7 @@ def validate(result, series: dict, check: dict | None, *, check_source: str = ""
         T = plant.thrusters
         if np.any((uc < T.u_min - 1e-12) | (uc > T.u_max + 1e-12)):
             outside.append("a thruster saturated, so the applied tau is not the commanded one")
-    certain = bool((check or {}).get("certain"))
+    certain = check is not None and check.certain
     certified = verdict == "holds" and certain
     sampled = sampled_status(result, check) if result.mode == "sampled" else None
     if sampled is not None:
@@ -292,7 +298,7 @@ def validate(result, series: dict, check: dict | None, *, check_source: str = ""
 
     # P(t) >= 0 and V(t) non-increasing
     fit_rms = None
-    beta2 = (check or {}).get("choices", {}).get("beta2")
+    beta2 = check.choice("beta2") if check is not None else None
     if beta2 is None:
         for name in ("P(t) = P(0) - int L >= 0", "V(t) of (39) non-increasing"):
             why = check_source or "none"
@@ -337,9 +343,14 @@ def validate(result, series: dict, check: dict | None, *, check_source: str = ""
     horizon = float(t[-1]) if t.size else 0.0
     win = t >= (1.0 - final_window) * horizon
     e1max = float(np.abs(series["e1"][win]).max()) if win.any() else float("nan")
+    # Theorem 2 gives e1 -> 0 as t -> infinity with no rate: no finite horizon and threshold
+    # is a prediction of it, so this row never makes a contradiction
     rows.append(_row(f"e1 -> 0: max |e1_i| over t >= {(1 - final_window) * horizon:.4g} s",
                      e1max, e1_threshold, bool(e1max <= e1_threshold),
-                     "final window; threshold from docs/simulate.md", theorem_applies))
+                     "final window; threshold from docs/simulate.md" + (
+                         "; Theorem 2 gives e1 -> 0 with no rate, so above the threshold the "
+                         "run has not converged yet: no contradiction" if theorem_applies
+                         else ""), False))
     rows[-1]["kind"] = "convergence"
     if check is None:
         warnings.append(f"no check-gains results ({check_source}): the zeta/rho comparisons "
@@ -348,6 +359,15 @@ def validate(result, series: dict, check: dict | None, *, check_source: str = ""
         warnings.append(f"Theorem 2's predictions do not apply to this run: {why}")
     outcome, failures, unchecked = judge(rows, theorem_applies)
     untracked = not_tracking(rows)
+    if theorem_applies:
+        # under the certificate the region rows are predictions (judged above); e1 above the
+        # threshold at the end only means the run has not converged yet
+        unsettled = [r for r in rows if r.get("kind") == "convergence" and r["holds"] is False]
+        for r in unsettled:
+            warnings.append(f"e1 is above the threshold at the end of the run "
+                            f"({_fmt_row(r)}): Theorem 2 predicts e1 -> 0 with no rate; "
+                            f"simulate longer")
+        untracked = [u for u in untracked if u not in {_fmt_row(r) for r in unsettled}]
     if outcome != "failed" and untracked:
         outcome = OUTSIDE if certified and outside else DID_NOT_TRACK
     return {"rows": rows, "warnings": warnings, "verdict": verdict,
@@ -379,15 +399,15 @@ def not_tracking(rows: list[dict]) -> list[str]:
             if r["holds"] is False and r.get("kind") in ("convergence", "region")]
 
 
-def sampled_status(result, check: dict | None) -> dict:
+def sampled_status(result, check: CheckRecord | None) -> dict:
     """The sampled run against the sampled loop's necessary condition (check-gains' section
     ``sampled`` when it was computed at the run's rate, else computed here): ``rate``,
     ``holds``, ``fast_mode``, ``limit``, ``source`` and ``reason`` (why the continuous
     certificate does not cover the run)."""
     rate = float(result.options.get("rate"))
-    sec = (check or {}).get("sampled")
+    sec = check.sampled if check is not None else None
     source = "check-gains"
-    if not (isinstance(sec, dict) and sec.get("rate") is not None
+    if not (isinstance(sec, Mapping) and sec.get("rate") is not None
             and math.isclose(float(sec["rate"]), rate, rel_tol=1e-12)):
         from auvsym.verify.sampled import sampled_condition
 
@@ -410,12 +430,14 @@ def judge(rows: list[dict], theorem_applies: bool) -> tuple[str, list[str], list
     A row that did not hold is a *failed prediction* (a contradiction: a bug or an unsound
     certificate) when:
 
-    * ``convergence`` and ``region``: e1 did not settle below the threshold, or the run left
-      the operating region or broke an assumption check-gains' figures are computed on
-      (R_op, cos_min, the weight balls), when a certificate covers the run
-      (``theorem_applies``: check-gains holds for certain, continuous mode, no ocean current,
-      no thruster saturated). Otherwise such a run *did not track* (:func:`not_tracking`),
-      which is no contradiction;
+    * ``region``: the run left the operating region or broke an assumption check-gains'
+      figures are computed on (R_op, cos_min, the weight balls), when a certificate covers the
+      run (``theorem_applies``: check-gains holds for certain, continuous mode, no ocean
+      current, no thruster saturated). Otherwise such a run *did not track*
+      (:func:`not_tracking`), which is no contradiction. ``convergence`` (e1 above the
+      threshold over the final window) is never a failed prediction: Theorem 2 gives e1 -> 0
+      with no rate. Without a certificate it means the run did not track; under one, that it
+      has not converged yet (a warning);
     * ``bound``: a realized value exceeded a *certified* figure (method ``bound`` or
       ``exact``) at samples inside the region: a contradiction between the bounds and the run,
       whatever the verdict and the mode (a figure bounds a function over the region). Above an

@@ -11,13 +11,38 @@ file to a temporary name in the library's folder and moves it into place with ``
 loads a half-written one.
 """
 
+import fcntl
+import json
+import os
 import subprocess
 
 import pytest
 import yaml
-from helpers import EXAMPLES, PAPER_CONFIG, ROOT, auvsym_cmd
+from helpers import CERTIFIED_LINEAR, EXAMPLES, PAPER_CONFIG, ROOT, auvsym_cmd
 
 __all__ = ["EXAMPLES", "PAPER_CONFIG", "ROOT"]
+
+
+@pytest.fixture(scope="session")
+def certified_check(tmp_path_factory):
+    """Path of the real ``auvsym check-gains --json`` of helpers.CERTIFIED_LINEAR (holds,
+    certain), made once for all xdist workers (under a lock in their shared temp folder)."""
+    shared = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        shared = shared.parent
+    path = shared / "certified_check.json"
+    with open(shared / "certified_check.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not path.exists():
+            tmp = path.with_suffix(".part")
+            env = {**os.environ, "AUVSYM_CACHE": str(shared / "auvsym-cache")}
+            proc = subprocess.run([*auvsym_cmd(), "check-gains", str(CERTIFIED_LINEAR),
+                                   "--quiet", "--json", str(tmp)], capture_output=True,
+                                  text=True, env=env, timeout=900)
+            assert proc.returncode == 0, proc.stdout + proc.stderr
+            assert json.loads(tmp.read_text())["certain"] is True
+            tmp.replace(path)
+    return path
 
 
 @pytest.fixture

@@ -1,5 +1,5 @@
 """Shared test helpers, imported as a module (``from helpers import ...``): paths of the
-repository, the example configs, the toy config and a hand-made check-gains result.
+repository, the example configs and the toy config.
 
 No test file imports another test file; what two of them need lives here or in conftest.py.
 """
@@ -59,35 +59,7 @@ def toy_config(amplitude=A_TOY, **over):
     return cfg
 
 
-# --- a hand-made check-gains result (of test_sim_validate.py) -----------------------------
-def fig(value, method="estimate", validation=None):
-    """One figure of check-gains' ``bounds`` section."""
-    return {"value": value, "method": method, "estimate": value if method == "estimate" else None,
-            "bound": value if method == "bound" else None, "validation": validation}
-
-
-def hook(signal, label, statistic="sup_norm", params=None):
-    """A validation hook as check-gains writes it (auvsym.verify.registry.Validation)."""
-    return {"signal": signal, "statistic": statistic, "label": label, "params": params or {}}
-
-
-def check_dict(zeta1=100.0, zeta1_method="bound", verdict="fails", beta2=0.01, certain=True):
-    return {
-        "bounds": {"zeta1": fig(zeta1, zeta1_method, hook("N_d", "sup ||N_d|| <= zeta1")),
-                   "zeta2": fig(1e5, validation=hook("N_B", "sup ||N_B|| <= zeta2")),
-                   "zeta3": fig(1e4, validation=hook("N_d_dot", "sup ||N_d_dot|| <= zeta3")),
-                   "zeta4": fig(1e6, validation=hook("N_B_dot",
-                                                     "||N_B_dot|| - zeta5 ||e2|| <= zeta4",
-                                                     "sup_norm_minus",
-                                                     {"figure": "zeta5", "signal": "e2"})),
-                   "zeta5": fig(1e3),
-                   "rho": {"s": [0.1, 1.0, 10.0], "value": [1e6, 1e6, 2e6],
-                           "method": "estimate",
-                           "validation": hook("N_tilde", "||N_tilde|| / (rho(||z||) ||z||) <= 1",
-                                              "sup_ratio_to_curve", {"argument": "z_norm"})},
-                   "Jbar": fig(1.5), "m_low": fig(10.0, "bound"), "m_high": fig(100.0, "bound")},
-        "conditions": [{"id": "35a", "lhs": 0.3, "rhs": 1.0, "holds": False}],
-        "verdict": verdict,
-        "certain": certain,
-        "choices": {"k_B": 0.25, "beta2": beta2, "lambda1": 0.01},
-    }
+#: a certified config (the linear vehicle, k_s = 30.76, certified on 2026-12-15) whose sampled
+#: loop fails its necessary condition at low rates; conftest's ``certified_check`` is its real
+#: ``auvsym check-gains --json``
+CERTIFIED_LINEAR = DATA / "linear_hold_ks30_certified.yaml"

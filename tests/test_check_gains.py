@@ -92,10 +92,10 @@ def test_paper_config_quick(run_cli, tmp_path):
         assert "35d_V0" in t and "35d_set_S" in t and "V(y(0), 0)" in t and "U2(y(0))" in t
     # (35d) cannot be met inside the admissible region, whatever the gains
     s = d["suggested"]
-    assert s["k_s"] is None and s["region_admits_35d"] is False
+    assert s["ks"] is None and s["region_admits_35d"] is False
     assert s["R_op_limit"] == pytest.approx(np.arccos(1e-3))  # the helix keeps theta_d = 0
     assert s["s_required_lower_bound"] > 1e3 * s["R_op_limit"]
-    assert s["k_s_note"].startswith("(35d) cannot be met inside the admissible region")
+    assert s["ks_note"].startswith("(35d) cannot be met inside the admissible region")
     line = next(ln for ln in res.stdout.splitlines() if ln.startswith("  k_s: "))
     assert "cannot be met inside the admissible region" in line
     assert f"{s['R_op_limit']:.4g}" in line and f"{s['s_required_lower_bound']:.4g}" in line
@@ -135,11 +135,11 @@ def test_suggested_gains_hold(run_cli, write_config, tmp_path):
     assert res.returncode in (0, 1), res.stderr
     assert "will not pass" not in res.stderr
     s = json.loads(j.read_text())["suggested"]
-    assert s["k_s"] is not None and s["region_admits_35d"] is True, s
+    assert s["ks"] is not None and s["region_admits_35d"] is True, s
     written = yaml.safe_load(out.read_text())
     assert list(written) == list(cfg) and list(written["gains"]) == list(cfg["gains"])
     assert written["gains"]["k1"] == cfg["gains"]["k1"]
-    assert written["gains"]["ks"] == pytest.approx(s["k_s"])
+    assert written["gains"]["ks"] == pytest.approx(s["ks"])
     assert written["gains"]["alpha"] == pytest.approx([s["alpha"]] * 6)
     assert written["gains"]["beta"] == pytest.approx(s["beta"])
     assert {k: v for k, v in written.items() if k not in ("gains", "vehicle")} == \

@@ -175,7 +175,7 @@ def _minimal_report() -> dict:
             "choices": {k: 0.0 for k in ("k_B", "beta2", "lambda1",
                                          "region_of_attraction_radius", "s_required")},
             "y0": {"z0_norm": 0, "P0": 0, "Q0_bound": 0, "y0_norm": 0},
-            "suggested": {"margin": 1.05, "alpha": 1, "beta": 1, "k_s": 1, "alpha_infimum": 1},
+            "suggested": {"margin": 1.05, "alpha": 1, "beta": 1, "ks": 1, "alpha_infimum": 1},
             "assumptions": [], "notes": []}
 
 

@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from helpers import check_dict, toy_config
+from helpers import toy_config
 
 import auvsym
 from auvsym.cli.common import StageProgress
@@ -23,6 +23,7 @@ from auvsym.verify import (
     sampling,
 )
 from auvsym.verify import report as rep
+from auvsym.verify.record import CheckRecord
 
 pytestmark = pytest.mark.e2e
 
@@ -95,7 +96,7 @@ def test_a_registered_spec_reaches_report_json_progress_and_validation(toy_probl
     # the simulation's theorem table, from the JSON alone
     run = simulate(toy_problem, horizon=1.0, compile=False)
     series = outputs.time_series(run)
-    table = validate.validate(run, series, dj, check_source="test")
+    table = validate.validate(run, series, CheckRecord.from_json(dj), check_source="test")
     by = {r["check"]: r for r in table["rows"]}
     toy_row = by["sup ||e1|| <= toy"]
     assert toy_row["realized"] == pytest.approx(np.linalg.norm(series["e1"], axis=1).max())
@@ -104,17 +105,18 @@ def test_a_registered_spec_reaches_report_json_progress_and_validation(toy_probl
     assert labels.index("sup ||N_d_dot|| <= zeta3") < labels.index("sup ||e1|| <= toy")
 
 
-def test_default_registry_order_and_hooks():
+def test_default_registry_order_and_hooks(certified_check):
     assert DEFAULT_REGISTRY.keys() == ("zeta1", "zeta2", "zeta3", "zeta4", "zeta5", "Jbar",
                                        "delta", "m_low", "m_high", "rho")
     assert [s.name for s in DEFAULT_REGISTRY.stages] == [
         "m_low, m_high", "trajectory sups", "Jbar, delta", "zeta1, zeta3",
         "zeta2, zeta4, zeta5", "rho"]
     hooked = {s.key: s.validation.to_dict() for s in DEFAULT_REGISTRY if s.validation}
-    # the hand-made check results of test_sim_validate carry the same hooks
-    made = {k: f["validation"] for k, f in check_dict()["bounds"].items()
-            if isinstance(f, dict) and f.get("validation")}
-    assert hooked == made
+    # check-gains writes them into its JSON (a real result), where simulate reads them
+    written = {k: f["validation"]
+               for k, f in json.loads(certified_check.read_text())["bounds"].items()
+               if isinstance(f, dict) and f.get("validation")}
+    assert hooked == written
 
 
 def test_registry_rejects_inconsistent_specs():

@@ -16,36 +16,27 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from helpers import DATA, EXAMPLES, TOY_VEHICLE
+from helpers import CERTIFIED_LINEAR, EXAMPLES, TOY_VEHICLE
 from scipy.linalg import expm
 
 import auvsym
 from auvsym import config as cfgmod
 from auvsym.sim import simulate
+from auvsym.verify.record import CheckRecord
 from auvsym.verify.sampled import fast_mode_limit, rate_needed, sampled_condition
 
 pytestmark = pytest.mark.e2e
 
 LINEAR = EXAMPLES["linear_hold"]
-#: a certified config whose sampled-loop condition fails at low rates (5 Hz): the certified
-#: file of 2026-12-15 (k_s = 30.76), kept as test data
-CERTIFIED = DATA / "linear_hold_ks30_certified.yaml"
+#: a certified config whose sampled-loop condition fails at low rates (5 Hz); conftest's
+#: ``certified_check`` is its real check-gains JSON
+CERTIFIED = CERTIFIED_LINEAR
 TOY = TOY_VEHICLE
 
 
 @pytest.fixture(autouse=True)
 def _cache(tmp_path_factory, monkeypatch):
     monkeypatch.setenv("AUVSYM_CACHE", str(tmp_path_factory.getbasetemp() / "auvsym-cache"))
-
-
-@pytest.fixture(scope="module")
-def certified_check(tmp_path_factory):
-    """The real `auvsym check-gains --json` of CERTIFIED."""
-    from auvsym.cli.main import main
-
-    path = tmp_path_factory.mktemp("check") / "check.json"
-    assert main(["check-gains", str(CERTIFIED), "--quiet", "--json", str(path)]) == 0
-    return path
 
 
 def _zoh_spectral_radius(m, d, K, alpha, k1, h) -> float:
@@ -204,7 +195,7 @@ def test_a_not_applicable_row_never_says_bound_violated(tmp_path, certified_chec
     # continuous and covered); zeta1's row is not one: the figure does not apply there
     for verdict, outcome in (("holds", "failed"), ("fails", "did not track")):
         d["verdict"] = verdict
-        table = validate.validate(res, series, d, check_source="test")
+        table = validate.validate(res, series, CheckRecord.from_json(d), check_source="test")
         row = next(r for r in table["rows"] if "zeta1" in r["check"])
         assert row["holds"] is False and row["applies"] is False
         assert "not applicable" in row["note"] and "BOUND VIOLATED" not in row["note"]
@@ -264,7 +255,7 @@ def test_a_bound_exceeded_inside_the_region_is_still_violated(certified_check):
         if not nd[inside].max() < value < nd.max() and not violated:
             continue  # N_d peaks inside the region: no value separates the two cases
         d["bounds"]["zeta1"]["value"] = float(value)
-        table = validate.validate(res, series, d, check_source="test")
+        table = validate.validate(res, series, CheckRecord.from_json(d), check_source="test")
         row = next(r for r in table["rows"] if "zeta1" in r["check"])
         assert row["holds"] is False
         assert ("BOUND VIOLATED" in row["note"]) is violated

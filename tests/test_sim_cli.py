@@ -16,9 +16,12 @@ def _hook(key):
     return None if v is None else v.to_dict()
 
 
-#: Hand-made check-gains results; each figure carries its validation hook as check-gains
-#: writes it (from the bound registry).
+#: Hand-made check-gains results (estimates only, so no row can be a contradiction whatever
+#: the run does; a real result of the paper's config costs a 26 s check); each figure carries
+#: its validation hook as check-gains writes it (from the bound registry).
 CHECK = {
+    "record_version": 2,
+    "certain": False,
     "bounds": {k: {"value": v, "method": "estimate", "estimate": v, "bound": None,
                    "validation": _hook(k)}
                for k, v in (("zeta1", 1e3), ("zeta2", 1e5), ("zeta3", 1e4), ("zeta4", 1e6),

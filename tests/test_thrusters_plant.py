@@ -206,9 +206,12 @@ def test_saturation_takes_a_run_outside_the_theorem_premises(paper_config_dict):
     cfg = _rov_config(paper_config_dict, ["2*sin(t)", "0", "0", "0", "0", "0"], horizon=8.0)
     pb = auvsym.build_problem(cfg)
     run = simulate(pb)
+    from auvsym.verify.record import CheckRecord
+
     check = check_gains(pb, samples=200, multistart=1, certify=False, compile=False).to_dict()
     check.update(verdict="holds", certain=True)
-    table = validate.validate(run, run.series(), check, check_source="test")
+    table = validate.validate(run, run.series(), CheckRecord.from_json(check),
+                              check_source="test")
     lyap = [r for r in table["rows"] if r.get("kind") == "lyapunov"]
     assert lyap and not any(r["predicted_by_theorem"] for r in lyap)
     assert not any(f.startswith(("P(t)", "V(t)")) for f in table["failures"])

@@ -17,6 +17,7 @@ from auvsym.verify.actuation import actuator_feasibility
 from auvsym.verify.bounds import BoundSettings
 from auvsym.verify.conditions import SUGGEST_MARGIN, Verdict, check
 from auvsym.verify.figures import Bounds, Curve, Figure
+from auvsym.verify.record import RECORD_VERSION, CheckRecord
 from auvsym.verify.registry import (
     DEFAULT_REGISTRY,
     BoundSpec,
@@ -61,11 +62,16 @@ class CheckResult:
         """Every condition (35) holds."""
         return self.verdict.holds
 
+    def record(self) -> CheckRecord:
+        """The result as the simulation layer reads it (what ``--check-json`` gives)."""
+        return CheckRecord.from_json(self.to_dict(), "check-gains result")
+
     def to_dict(self) -> dict:
         from auvsym import __version__
 
         v = self.verdict.to_dict()
         return {
+            "record_version": RECORD_VERSION,
             "auvsym_version": __version__,
             "config": self.config_path,
             "verdict": v["verdict"],
@@ -139,8 +145,8 @@ def check_gains(problem: Any, *, samples: int | None = None, seed: int | None = 
         v2 = check(p2, b2, decide_on)
         c_d = next(c for c in v2.conditions if c.id == "35d_V0")  # the (35d) decided on
         need = c_d.rhs
-        suggested.update(beta=beta, k_s=SUGGEST_MARGIN * need if math.isfinite(need) else None,
-                         k_s_note=c_d.note,
+        suggested.update(beta=beta, ks=SUGGEST_MARGIN * need if math.isfinite(need) else None,
+                         ks_note=c_d.note,
                          R_op_needed=v2.choices["s_required"])
         suggested.update(_region_admits_35d(v2.choices, b2))
     # reported beside the conditions (a necessary condition on the thrusters), not one of them
@@ -162,7 +168,7 @@ def _region_admits_35d(choices: dict, bounds: Bounds) -> dict:
     if limit is not None and s_low > limit:
         zeta5 = bounds["zeta5"]
         z5 = zeta5.estimate if zeta5.estimate is not None else zeta5.value
-        out["k_s_note"] = (
+        out["ks_note"] = (
             f"(35d) cannot be met inside the admissible region, whatever the gains: y(0) "
             f"needs a region of radius at least {s_low:.4g} (a certified lower bound; "
             f"{choices['s_required']:.4g} at the suggested gains), but region.R_op must stay "

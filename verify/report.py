@@ -228,10 +228,10 @@ def terminal(d: dict, registry: Registry | None = None) -> str:
     s = d["suggested"]
     parts.append("")
     parts.append(f"Suggested gains (same bounds, x{_g(s['margin'])} margin): alpha = "
-                 f"{_g(s['alpha'])}, beta = {_g(s['beta'])}, k_s = {_g(s.get('k_s'))}"
+                 f"{_g(s['alpha'])}, beta = {_g(s['beta'])}, k_s = {_g(s.get('ks'))}"
                  f" (alpha infimum {_g(s['alpha_infimum'])} as k_B -> min k1)")
-    if s.get("k_s") is None and s.get("k_s_note"):
-        parts.append(f"  k_s: {s['k_s_note']}")
+    if s.get("ks") is None and s.get("ks_note"):
+        parts.append(f"  k_s: {s['ks_note']}")
     parts.append("")
     parts.append("Assumptions this verdict rests on")
     parts += [f"  - {a}" for a in d["assumptions"]]
@@ -309,10 +309,10 @@ def markdown(d: dict, registry: Registry | None = None) -> str:
             parts += ["", f"**{ln}.**"]
     s = d["suggested"]
     parts += ["", "## Suggested gains", "",
-              f"alpha = {_g(s['alpha'])}, beta = {_g(s['beta'])}, k_s = {_g(s.get('k_s'))} "
+              f"alpha = {_g(s['alpha'])}, beta = {_g(s['beta'])}, k_s = {_g(s.get('ks'))} "
               f"(margin x{_g(s['margin'])}; alpha infimum {_g(s['alpha_infimum'])})."]
-    if s.get("k_s") is None and s.get("k_s_note"):
-        parts.append(f"k_s: {s['k_s_note']}")
+    if s.get("ks") is None and s.get("ks_note"):
+        parts.append(f"k_s: {s['ks_note']}")
     parts += ["", "## Assumptions", ""] + [f"- {a}" for a in d["assumptions"]]
     parts += [f"- {n}" for n in d["notes"]]
     parts += ["", "Settings: " + json.dumps(d["settings"]) + f"; {d['seconds']:.2f} s.", ""]

@@ -62,8 +62,8 @@ def config_with_suggested_gains(data: dict, suggested: dict, *, source: str | os
     out = dict(data)
     gains = dict(data["gains"])
     replaced: dict[str, float] = {}
-    for key, name in (("alpha", "alpha"), ("beta", "beta"), ("ks", "k_s")):
-        value = suggested.get(name)
+    for key in ("alpha", "beta", "ks"):
+        value = suggested.get(key)
         if value is None or not math.isfinite(float(value)):
             continue
         gains[key] = _like(gains.get(key), float(value))
@@ -73,7 +73,7 @@ def config_with_suggested_gains(data: dict, suggested: dict, *, source: str | os
         out["vehicle"] = _vehicle_path(out["vehicle"], Path(source).resolve().parent,
                                        Path(target).parent)
     warning = None
-    if suggested.get("k_s") is None:
+    if suggested.get("ks") is None:
         if suggested.get("region_admits_35d") is False:
             why = (f"(35d) cannot be met inside the admissible region (y(0) needs a radius of at "
                    f"least {suggested['s_required_lower_bound']:.4g}, region.R_op must stay "

@@ -9,9 +9,12 @@ from __future__ import annotations
 
 import argparse
 import sys
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from auvsym.cli.common import StageProgress, config_fingerprint, int_at_least
+
+if TYPE_CHECKING:
+    from auvsym.verify.record import CheckRecord
 
 __all__ = ["register", "run_check_gains"]
 
@@ -23,13 +26,13 @@ def _int(text: str) -> int:
         raise argparse.ArgumentTypeError(f"expected an integer; received {text!r}") from None
 
 
-def run_check_gains(problem: Any) -> tuple[dict | None, str]:
-    """check-gains' result dict for ``problem`` and where it came from, or (None, why not):
-    what ``auvsym simulate`` hands to :func:`auvsym.sim.validate.validate`."""
+def run_check_gains(problem: Any) -> tuple[CheckRecord | None, str]:
+    """check-gains' result for ``problem`` and where it came from, or (None, why not): what
+    ``auvsym simulate`` hands to :func:`auvsym.sim.validate.validate`."""
     from auvsym.verify import check_gains
 
     try:
-        return check_gains(problem).to_dict(), "auvsym.verify.check_gains"
+        return check_gains(problem).record(), "auvsym.verify.check_gains"
     except Exception as exc:  # noqa: BLE001 -- a collaborator's failure must not stop the run
         return None, f"auvsym.verify.check_gains failed: {type(exc).__name__}: {exc}"
 

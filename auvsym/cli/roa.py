@@ -19,10 +19,14 @@ import argparse
 import math
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from auvsym.cli.common import add_config_command, int_at_least
 from auvsym.cli.study import add_engine_options, open_study, write_study
 from auvsym.errors import ConfigError, IntegrationError, PredictionError, TrackingError
+
+if TYPE_CHECKING:
+    from auvsym.verify.record import CheckRecord
 
 __all__ = ["register", "parse_radii"]
 
@@ -72,7 +76,7 @@ def register(subparsers) -> None:
     p.set_defaults(func=_run)
 
 
-def load_check(args, problem) -> tuple[dict | None, str]:
+def load_check(args, problem) -> tuple[CheckRecord | None, str]:
     """check-gains' result: ``--check-json`` (matched to the config) or a fresh run."""
     from auvsym.cli.simulate import check_made_for
 
@@ -85,7 +89,7 @@ def load_check(args, problem) -> tuple[dict | None, str]:
     progress = StageProgress(enabled=not args.quiet)
     try:
         res = check_gains(problem, samples=args.check_samples, progress=progress)
-        return res.to_dict(), "auvsym.verify.check_gains" + (
+        return res.record(), "auvsym.verify.check_gains" + (
             f" (samples {args.check_samples})" if args.check_samples else "")
     except ConfigError:
         raise

@@ -18,10 +18,14 @@ import sys
 import time
 import warnings
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from auvsym.cli.common import Stages, add_config_command, fmt_value, positive_float
 from auvsym.errors import ConfigError, IntegrationError, PredictionError, TrackingError
 from auvsym.layout import DOF_NAMES
+
+if TYPE_CHECKING:
+    from auvsym.verify.record import CheckRecord
 
 __all__ = ["register", "read_check_json", "check_made_for"]
 
@@ -137,9 +141,11 @@ def _outcome_label(table: dict) -> str:
     return outcome
 
 
-def read_check_json(path: str) -> dict | None:
+def read_check_json(path: str) -> CheckRecord | None:
     """The check-gains result in ``path`` (read before any work), or a ConfigError. JSON
     ``null`` stands for "no results" (the theorem table then says so)."""
+    from auvsym.verify.record import CheckRecord
+
     try:
         data = json.loads(Path(path).read_text(encoding="utf-8"))
     except IsADirectoryError:
@@ -152,22 +158,20 @@ def read_check_json(path: str) -> dict | None:
     except (UnicodeDecodeError, ValueError) as exc:
         raise ConfigError(f"--check-json: `{path}` is not valid JSON: "
                           f"{' '.join(str(exc).split())}") from None
-    if data is not None and not (isinstance(data, dict)
-                                 and isinstance(data.get("bounds", {}), dict)):
-        raise ConfigError(f"--check-json: `{path}` is not a check-gains result (expected the "
-                          f"JSON object of `auvsym check-gains --json`, with `bounds`)")
-    return data
+    if data is None:
+        return None
+    return CheckRecord.from_json(data, f"--check-json: `{path}`")
 
 
-def check_made_for(data: dict | None, problem, args) -> None:
+def check_made_for(data: CheckRecord | None, problem, args) -> None:
     """Refuse a check-gains result recorded for another config (its section hashes differ)."""
     from auvsym.cli.common import config_fingerprint
     from auvsym.config.fingerprint import differing_sections
 
     if data is None:
         return
-    recorded = data.get("config_sections_sha256")
-    if not isinstance(recorded, dict):
+    recorded = data.sections
+    if recorded is None:
         print(f"auvsym: warning: --check-json `{args.check_json}` records no config hash "
               f"(`config_sha256`); cannot tell which config it was made for", file=sys.stderr)
         return
