@@ -427,8 +427,8 @@ def test_the_fingerprint_follows_the_vehicle_file(tmp_path, paper_config_dict):
 
 
 def _fake_check(sections: dict) -> dict:
-    return {"bounds": {}, "conditions": [], "verdict": "fails", "config_sha256": "x",
-            "config_sections_sha256": sections}
+    return {"bounds": {}, "choices": {}, "conditions": [], "verdict": "fails", "certain": True,
+            "config_sha256": "x", "config_sections_sha256": sections}
 
 
 def _stop_integration(monkeypatch):
@@ -471,7 +471,8 @@ def test_simulate_refuses_a_check_made_for_another_config(monkeypatch, tmp_path,
 def test_a_check_without_hash_is_used_with_a_warning(monkeypatch, tmp_path):
     _stop_integration(monkeypatch)
     check = tmp_path / "check.json"
-    check.write_text(json.dumps({"bounds": {}, "verdict": "fails"}))
+    check.write_text(json.dumps({"bounds": {}, "choices": {}, "verdict": "fails",
+                                 "certain": True}))
     code, _, err = run_main("simulate", PAPER_CONFIG, "--out", tmp_path / "run",
                             "--check-json", check)
     assert code == 3 and "records no config hash" in err, err

@@ -36,8 +36,8 @@ def _mapping(data: Mapping, key: str, where: str, optional: bool = False) -> Map
         raise ConfigError(f"{where}: not a check-gains result: `{key}` is missing (expected the "
                           f"JSON object of `auvsym check-gains --json`)")
     if not isinstance(value, Mapping):
-        raise ConfigError(f"{where}: `{key}` must be an object; received "
-                          f"{type(value).__name__}")
+        raise ConfigError(f"{where}: not a check-gains result: `{key}` must be an object; "
+                          f"received {type(value).__name__}")
     return value
 
 
@@ -100,11 +100,12 @@ class CheckRecord:
         out["suggested"], out["record_version"] = suggested, RECORD_VERSION
         verdict = out.get("verdict")
         if verdict not in ("holds", "fails"):
-            raise ConfigError(f"{where}: `verdict` must be \"holds\" or \"fails\"; received "
-                              f"{verdict!r}")
+            raise ConfigError(f"{where}: not a check-gains result: `verdict` must be \"holds\" "
+                              f"or \"fails\"; received {verdict!r}")
         certain = out.get("certain")
         if not isinstance(certain, bool):
-            raise ConfigError(f"{where}: `certain` must be true or false; received {certain!r}")
+            raise ConfigError(f"{where}: not a check-gains result: `certain` must be true or "
+                              f"false; received {certain!r}")
         sections = _mapping(out, "config_sections_sha256", where, optional=True)
         return cls(verdict=verdict, certain=certain, bounds=bounds or {},
                    choices=choices or {}, suggested=suggested,
