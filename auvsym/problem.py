@@ -19,7 +19,7 @@ from auvsym import config as cfgmod
 from auvsym.analysis.error_system import ErrorSystem
 from auvsym.analysis.proof import RiseAnalysis
 from auvsym.closed_loop import ClosedLoop
-from auvsym.control import Controller, RiseNN, controller_factory
+from auvsym.control import Controller, ControllerContext, RiseNN, controller_factory
 from auvsym.control.rise_nn import GAINS, gain_vector
 from auvsym.errors import ConfigError
 from auvsym.layout import per_axis
@@ -97,7 +97,8 @@ class Problem:
         self.plant = Plant(self.vehicle, self.disturbance, current=config.disturbance.current,
                            allocation=config.simulation.allocation)
         if controller is None:
-            controller = controller_factory(config.controller.type)(config)
+            controller = controller_factory(config.controller.type)(
+                config.controller_settings(), ControllerContext.of(config))
         self.controller = controller
         #: The operating region, estimation and simulation settings, passed down explicitly
         #: (consumers read ``problem.region.R_op``, never ``problem.config...``).
@@ -231,9 +232,13 @@ class Problem:
         unknown = sorted(set(sections) - set(cfgmod.Config.model_fields) - {"base_dir"})
         if unknown:
             raise ConfigError(f"replace: unknown config section(s) {', '.join(unknown)}")
-        data = self.config.model_dump()
+        data = self.config.to_data()
         for k, v in sections.items():
-            data[k] = v.model_dump() if hasattr(v, "model_dump") else v
+            value = v.model_dump() if hasattr(v, "model_dump") else v
+            if k in cfgmod.RISE_SECTIONS and self.config.controller.type == "rise_nn":
+                data["controller"]["settings"][k] = value
+            else:
+                data[k] = value
         config = cfgmod.schema.from_dict(data, base_dir=self.config.base_dir,
                                          source="replace")
         if not set(sections) <= set(self.NUMERIC_SECTIONS):

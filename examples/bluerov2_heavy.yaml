@@ -18,22 +18,24 @@ disturbance:
   model: paper                       # the paper's tau_d form (Fischer et al., section VI)
   noise: {kind: smooth, seed: 0, bandwidth: 2.0, components: 8}
 
-gains:
-  # scaled to the vehicle: M is about [20, 21, 32, 0.45, 0.37, 0.59] (kg, kg m^2); chosen by the
-  # runs recorded in docs/vehicles.md (final |e1| below 1e-3 with no thruster saturated)
-  k1: [2, 2, 2, 2, 2, 2]
-  ks: [500, 500, 500, 50, 50, 50]
-  alpha: [2, 2, 2, 2, 2, 2]
-  beta: [2, 2, 2, 0.2, 0.2, 0.2]
-
-network:
-  hidden: 5
-  Gamma1: 10
-  Gamma2: 1
-  W_B: 1.0e4                         # squared Frobenius radii, never reached on this run
-  V_B: 1.0e3
-  W_hat0: {kind: zeros}
-  V_hat0: {kind: uniform, low: 0.0, high: 1.0, seed: 0}
+controller:
+  type: rise_nn
+  settings:
+    gains:
+      # scaled to the vehicle: M is about [20, 21, 32, 0.45, 0.37, 0.59] (kg, kg m^2); chosen by the
+      # runs recorded in docs/vehicles.md (final |e1| below 1e-3 with no thruster saturated)
+      k1: [2, 2, 2, 2, 2, 2]
+      ks: [500, 500, 500, 50, 50, 50]
+      alpha: [2, 2, 2, 2, 2, 2]
+      beta: [2, 2, 2, 0.2, 0.2, 0.2]
+    network:
+      hidden: 5
+      Gamma1: 10
+      Gamma2: 1
+      W_B: 1.0e4                         # squared Frobenius radii, never reached on this run
+      V_B: 1.0e3
+      W_hat0: {kind: zeros}
+      V_hat0: {kind: uniform, low: 0.0, high: 1.0, seed: 0}
 
 initial_state:
   eta: [0, 0, 0, 0, 0, 0]

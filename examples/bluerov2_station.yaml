@@ -19,16 +19,18 @@ disturbance:
   model: paper                       # the paper's tau_d form (Fischer et al., section VI)
   noise: {kind: smooth, seed: 0, bandwidth: 2.0, components: 8}
 
-gains: {k1: 2, ks: 50, alpha: 2, beta: 2}
-
-network:
-  hidden: 5
-  Gamma1: 10
-  Gamma2: 1
-  W_B: 1.0
-  V_B: 1.0
-  W_hat0: {kind: zeros}
-  V_hat0: {kind: zeros}
+controller:
+  type: rise_nn
+  settings:
+    gains: {k1: 2, ks: 50, alpha: 2, beta: 2}
+    network:
+      hidden: 5
+      Gamma1: 10
+      Gamma2: 1
+      W_B: 1.0
+      V_B: 1.0
+      W_hat0: {kind: zeros}
+      V_hat0: {kind: zeros}
 
 initial_state:
   eta: [0, 0, 0, 0, 0, 0]

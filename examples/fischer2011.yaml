@@ -23,23 +23,25 @@ disturbance:
     bandwidth: 2.0                   # GUESS: highest frequency [rad/s]
     components: 8                    # GUESS: number of sinusoids
 
-gains:                               # printed as diagonal matrices from these vectors
-  k1: [1, 1, 0.5, 3, 3, 5]
-  ks: [4000, 4000, 7000, 8000, 8000, 7000]
-  alpha: [0.2, 0.2, 0.1, 0.1, 0.1, 0.2]
-  beta: [0.3, 0.3, 0.3, 0.3, 0.3, 0.1]
-
-network:
-  hidden: 5                          # N2
-  Gamma1: 2000                       # 2000 I_6 (N2 + 1 = 6)
-  Gamma2: 500                        # DEPARTURE: printed as 500 I_6, a misprint: Gamma2 is 19 x 19
-  # GUESS: the paper gives no W_B, V_B. Without projection the estimates reach about
-  # ||W_hat||_F ~ 3e2 and ||V_hat||_F ~ 1.3e2 over 100 s (docs/formulation.md section 8); these radii
-  # (1e3 and about 316) are never reached, so projection stays inactive as in the paper.
-  W_B: 1.0e6                         # squared Frobenius radius of W
-  V_B: 1.0e5                         # squared Frobenius radius of V
-  W_hat0: {kind: zeros}              # W_hat(0) = zeros(N2 + 1, 6)
-  V_hat0: {kind: uniform, low: 0.0, high: 1.0, seed: 0}   # rand(19, N2); GUESS: seed 0
+controller:
+  type: rise_nn
+  settings:
+    gains:                               # printed as diagonal matrices from these vectors
+      k1: [1, 1, 0.5, 3, 3, 5]
+      ks: [4000, 4000, 7000, 8000, 8000, 7000]
+      alpha: [0.2, 0.2, 0.1, 0.1, 0.1, 0.2]
+      beta: [0.3, 0.3, 0.3, 0.3, 0.3, 0.1]
+    network:
+      hidden: 5                          # N2
+      Gamma1: 2000                       # 2000 I_6 (N2 + 1 = 6)
+      Gamma2: 500                        # DEPARTURE: printed as 500 I_6, a misprint: Gamma2 is 19 x 19
+      # GUESS: the paper gives no W_B, V_B. Without projection the estimates reach about
+      # ||W_hat||_F ~ 3e2 and ||V_hat||_F ~ 1.3e2 over 100 s (docs/formulation.md section 8); these radii
+      # (1e3 and about 316) are never reached, so projection stays inactive as in the paper.
+      W_B: 1.0e6                         # squared Frobenius radius of W
+      V_B: 1.0e5                         # squared Frobenius radius of V
+      W_hat0: {kind: zeros}              # W_hat(0) = zeros(N2 + 1, 6)
+      V_hat0: {kind: uniform, low: 0.0, high: 1.0, seed: 0}   # rand(19, N2); GUESS: seed 0
 
 initial_state:
   eta: [0, 2, 0, 0, 0, 0]            # printed with five entries; psi(0) = 0

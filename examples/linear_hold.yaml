@@ -13,16 +13,18 @@ trajectories:
 
 disturbance: {model: none}
 
-gains: {k1: 1.0, ks: 50.0, alpha: 2.0, beta: 1.0}
-
-network:
-  hidden: 2
-  Gamma1: 1.0
-  Gamma2: 1.0
-  W_B: 0.01
-  V_B: 0.01
-  W_hat0: {kind: zeros}
-  V_hat0: {kind: zeros}
+controller:
+  type: rise_nn
+  settings:
+    gains: {k1: 1.0, ks: 50.0, alpha: 2.0, beta: 1.0}
+    network:
+      hidden: 2
+      Gamma1: 1.0
+      Gamma2: 1.0
+      W_B: 0.01
+      V_B: 0.01
+      W_hat0: {kind: zeros}
+      V_hat0: {kind: zeros}
 
 initial_state:
   eta: [0.02, 0.01, 0, 0, 0, 0.02]

@@ -8,15 +8,19 @@ trajectories:
   eta_d: [0.1*(1 - cos(t/4))**2, '0', '0', '0', '0', '0']
   horizon: 20.0
 disturbance: {model: none}
-gains: {k1: 0.5, ks: 8.17968197463904, alpha: 1.2242813772758052, beta: 0.10445384511528034}
-network:
-  hidden: 2
-  Gamma1: 0.01
-  Gamma2: 0.0001
-  W_B: 1.2114532132846269e-05
-  V_B: 1.01e-12
-  W_hat0: {kind: zeros}
-  V_hat0: {kind: zeros}
+controller:
+  type: rise_nn
+  settings:
+    gains: {k1: 0.5, ks: 8.17968197463904, alpha: 1.2242813772758052, beta: 0.10445384511528034}
+    network:
+      hidden: 2
+      Gamma1: 0.01
+      Gamma2: 0.0001
+      W_B: 1.2114532132846269e-05
+      V_B: 1.01e-12
+      W_hat0: {kind: zeros}
+      V_hat0: {kind: zeros}
+
 initial_state:
   eta: [0.02, 0.01, 0, 0, 0, 0.02]
   nu: [0, 0, 0, 0, 0, 0]

@@ -148,21 +148,19 @@ def aggregate(runs: Sequence[dict], how: str) -> dict:
 
 
 def build_controller(config, name: str, settings: dict | None = None):
-    """Controller ``name`` of the registry, built from ``config`` with ``settings`` (its
-    ``controller.settings``; default: the config's own settings if the config selects ``name``,
-    else none, i.e. the controller's documented defaults)."""
-    from auvsym.config.schema import ControllerConfig
-    from auvsym.control import controller_factory
+    """Controller ``name`` of the registry with ``settings`` (its ``controller.settings``;
+    default: the config's own settings if the config selects ``name``, else none, i.e. the
+    controller's documented defaults) and the config's :class:`ControllerContext`."""
+    from auvsym.control import ControllerContext, controller_factory
 
     factory = controller_factory(name)  # an unknown name lists the valid ones
+    own = config.controller_settings() if config.controller.type == name else None
     if settings is None:
-        settings = dict(config.controller.settings) if config.controller.type == name else {}
-    cfg = config.model_copy(update={"controller": ControllerConfig(type=name,
-                                                                   settings=settings)})
+        settings = own if own is not None else {}
     try:
-        return factory(cfg)
+        return factory(settings, ControllerContext.of(config))
     except ConfigError as exc:
-        if config.controller.type == name and settings == dict(config.controller.settings):
+        if own is not None and settings == own:
             raise
         raise ConfigError(f"settings of controller `{name}`: {exc}") from None
 

@@ -41,21 +41,26 @@ M_TOY, D_TOY, A_TOY, W_TOY = 2.0, 3.0, 0.5, 0.8
 
 def toy_config(amplitude=A_TOY, **over):
     """The toy config: x_d = amplitude sin(W_TOY t) on the linear toy vehicle, no disturbance;
-    keyword arguments replace whole sections."""
+    keyword arguments replace whole sections (``gains`` and ``network``: rise_nn's, under
+    ``controller.settings``)."""
     cfg = {
         "vehicle": str(DATA / "toy_linear.yaml"),
         "trajectories": [{"name": "sine", "eta_d": [f"{amplitude}*sin({W_TOY}*t)", "0", "0",
                                                      "0", "0", "0"], "horizon": 20.0}],
         "disturbance": {"model": "none"},
-        "gains": {"k1": 2.0, "ks": 50.0, "alpha": 3.0, "beta": 2.0},
-        "network": {"hidden": 2, "Gamma1": 0.1, "Gamma2": 0.1, "W_B": 0.01, "V_B": 0.01,
-                    "W_hat0": {"kind": "zeros"}, "V_hat0": {"kind": "zeros"}},
+        "controller": {"type": "rise_nn", "settings": {
+            "gains": {"k1": 2.0, "ks": 50.0, "alpha": 3.0, "beta": 2.0},
+            "network": {"hidden": 2, "Gamma1": 0.1, "Gamma2": 0.1, "W_B": 0.01, "V_B": 0.01,
+                        "W_hat0": {"kind": "zeros"}, "V_hat0": {"kind": "zeros"}}}},
         "initial_state": {"eta": [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]},
         "region": {"R_op": 0.3, "r_dot_max": 1.0},
         "estimation": {"samples": 2000, "seed": 0, "multistart": 4},
     }
     for k, v in over.items():
-        cfg[k] = v
+        if k in ("gains", "network"):  # rise_nn's settings
+            cfg["controller"]["settings"][k] = v
+        else:
+            cfg[k] = v
     return cfg
 
 

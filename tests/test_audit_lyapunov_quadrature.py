@@ -31,6 +31,8 @@ import pytest
 import yaml
 from helpers import EXAMPLES, TOY_VEHICLE
 
+from auvsym.config.schema import rise_section
+
 pytestmark = pytest.mark.e2e
 
 AUVSYM = [str(Path(sys.executable).parent / "auvsym")]
@@ -53,7 +55,7 @@ def _J(eta):
 def test_certified_long_run_is_not_a_contradiction(tmp_path):
     cfg = yaml.safe_load((EXAMPLES["linear_hold_certified"]).read_text())
     cfg["vehicle"] = str(TOY_VEHICLE)
-    cfg["gains"]["beta"] = 0.14
+    rise_section(cfg, "gains")["beta"] = 0.14
     cfg["simulation"]["horizon"] = 400.0
     path = tmp_path / "linear_beta014.yaml"
     path.write_text(yaml.safe_dump(cfg, sort_keys=False))
@@ -69,7 +71,7 @@ def test_certified_long_run_is_not_a_contradiction(tmp_path):
                                    "--check-json", str(cj)],
                          env=env, capture_output=True, text=True)
     d = np.load(out / "timeseries.npz")
-    g = cfg["gains"]
+    g = rise_section(cfg, "gains")
     e1, e2, r, Nt, eta = d["e1"], d["e2"], d["r"], d["N_tilde"], d["eta"]
     assert np.abs(d["N_B"]).max() == 0 and d["W_norm"].max() == 0 and d["V_norm"].max() == 0
     Je2 = np.einsum("nij,nj->ni", np.array([_J(x) for x in eta]), e2)

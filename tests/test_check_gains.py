@@ -9,6 +9,7 @@ import pytest
 import yaml
 from helpers import EXAMPLES, EXAMPLES_DIR, PAPER_CONFIG, toy_config
 
+from auvsym.config.schema import rise_section
 from auvsym.verify.conditions import REPORTED_ONLY
 
 pytestmark = pytest.mark.e2e
@@ -105,10 +106,11 @@ def test_paper_config_quick(run_cli, tmp_path):
     written = yaml.safe_load(out.read_text())
     original = yaml.safe_load(PAPER_CONFIG.read_text())
     assert list(written) == list(original)
-    g = written["gains"]
+    g = rise_section(written, "gains")
     assert g["alpha"] == pytest.approx([s["alpha"]] * 6)
     assert g["beta"] == pytest.approx([s["beta"]] * 6)
-    assert g["ks"] == original["gains"]["ks"] and g["k1"] == original["gains"]["k1"]
+    g0 = rise_section(original, "gains")
+    assert g["ks"] == g0["ks"] and g["k1"] == g0["k1"]
     assert run_cli("info", out).returncode == 0
 
 
@@ -121,9 +123,9 @@ def test_suggested_gains_hold(run_cli, write_config, tmp_path):
     amp = 0.1
     cfg = toy_config(amplitude=amp, region={"R_op": 0.3, "r_dot_max": 1.0},
                      initial_state={"eta": [0.0] * 6, "nu": [amp * 0.8, 0, 0, 0, 0, 0]})
-    cfg["network"].update(W_B=1e-4, V_B=1e-4, Gamma1=1.0, Gamma2=1.0)
+    rise_section(cfg, "network").update(W_B=1e-4, V_B=1e-4, Gamma1=1.0, Gamma2=1.0)
     cfg["estimation"] = {"samples": 400, "seed": 1, "multistart": 2}
-    cfg["gains"]["alpha"] = [3.0] * 6  # a vector stays a vector
+    rise_section(cfg, "gains")["alpha"] = [3.0] * 6  # a vector stays a vector
     # the vehicle by a path relative to the config's folder
     (tmp_path / "vehicles").mkdir()
     (tmp_path / "vehicles" / "toy.yaml").write_text(Path(cfg["vehicle"]).read_text())
@@ -137,11 +139,12 @@ def test_suggested_gains_hold(run_cli, write_config, tmp_path):
     s = json.loads(j.read_text())["suggested"]
     assert s["ks"] is not None and s["region_admits_35d"] is True, s
     written = yaml.safe_load(out.read_text())
-    assert list(written) == list(cfg) and list(written["gains"]) == list(cfg["gains"])
-    assert written["gains"]["k1"] == cfg["gains"]["k1"]
-    assert written["gains"]["ks"] == pytest.approx(s["ks"])
-    assert written["gains"]["alpha"] == pytest.approx([s["alpha"]] * 6)
-    assert written["gains"]["beta"] == pytest.approx(s["beta"])
+    assert list(written) == list(cfg)
+    assert list(rise_section(written, "gains")) == list(rise_section(cfg, "gains"))
+    assert rise_section(written, "gains")["k1"] == rise_section(cfg, "gains")["k1"]
+    assert rise_section(written, "gains")["ks"] == pytest.approx(s["ks"])
+    assert rise_section(written, "gains")["alpha"] == pytest.approx([s["alpha"]] * 6)
+    assert rise_section(written, "gains")["beta"] == pytest.approx(s["beta"])
     assert {k: v for k, v in written.items() if k not in ("gains", "vehicle")} == \
         {k: v for k, v in cfg.items() if k not in ("gains", "vehicle")}
     assert (out.parent / written["vehicle"]).resolve() == (tmp_path / "vehicles" / "toy.yaml")
@@ -223,7 +226,7 @@ def test_35d_V0_against_the_closed_form_on_the_linear_vehicle(run_cli, write_con
         cfg["initial_state"]["nu"] = nu0
     veh = yaml.safe_load(vpath.read_text())
     M, D = np.array(veh["M"], float), np.array(veh["D"], float)
-    g, net = cfg["gains"], cfg["network"]
+    g, net = rise_section(cfg, "gains"), rise_section(cfg, "network")
     k1, alpha, beta = float(g["k1"]), float(g["alpha"]), float(g["beta"])
     assert net["W_hat0"] == {"kind": "zeros"} and net["V_hat0"] == {"kind": "zeros"}
     assert cfg["disturbance"] == {"model": "none"}

@@ -7,6 +7,7 @@ import pytest
 from helpers import PAPER_CONFIG
 
 from auvsym import __version__
+from auvsym.config.schema import rise_section
 
 pytestmark = pytest.mark.e2e
 
@@ -45,6 +46,10 @@ def test_missing_file(run_cli, tmp_path):
     assert res.returncode == 2 and "not found" in res.stderr and "Traceback" not in res.stderr
 
 
+#: where a rise_nn config holds its gains and network
+RISE = ["controller", "settings"]
+
+
 def _mutations():
     """(section, mutation, text that must appear in the message): one per config section."""
     def m(path, value):
@@ -64,10 +69,13 @@ def _mutations():
         ("trajectories", m(["trajectories", 0, "eta_d", 0], "__import__('os')"),
          "trajectories[0].eta_d[0]"),
         ("disturbance", m(["disturbance", "model"], "gale"), "disturbance.model"),
-        ("gains", m(["gains", "k1"], [1, 1, -0.5, 3, 3, 5]), "gains.k1"),
-        ("gains", m(["gains", "alpah"], 0.1), "did you mean `alpha`"),
-        ("network", m(["network", "Gamma2"], [[1.0] * 6] * 6), "network.Gamma2"),
-        ("network", m(["network", "V_B"], 1.0), "network.V_hat0"),
+        ("gains", m(RISE + ["gains", "k1"], [1, 1, -0.5, 3, 3, 5]),
+         "controller.settings.gains.k1"),
+        ("gains", m(RISE + ["gains", "alpah"], 0.1), "did you mean `alpha`"),
+        ("network", m(RISE + ["network", "Gamma2"], [[1.0] * 6] * 6),
+         "controller.settings.network.Gamma2"),
+        ("network", m(RISE + ["network", "V_B"], 1.0), "controller.settings.network.V_hat0"),
+        ("network", m(RISE + ["network"], KeyError), "controller.settings.network: missing"),
         ("initial_state", m(["initial_state", "eta"], [0, 2, 0, 0, 0]), "initial_state.eta"),
         ("region", m(["region", "R_op"], KeyError), "region.R_op"),
         ("estimation", m(["estimation", "samples"], "many"), "estimation.samples"),
@@ -86,6 +94,30 @@ def test_config_errors_exit_2_and_name_the_key(run_cli, paper_config_dict, write
     assert "Traceback" not in res.stderr
     assert needle in res.stderr, res.stderr
     assert res.stderr.count("\n") <= 2
+
+
+def test_the_old_spelling_is_read_with_one_line_of_notice(run_cli, paper_config_dict,
+                                                         write_config):
+    """Top-level `gains` and `network` (before 2026-12-25) give the same config, a note, and
+    messages that name the keys where the file has them."""
+    data = copy.deepcopy(paper_config_dict)
+    data.update(data.pop("controller")["settings"])
+    new = run_cli("info", "--json", write_config(paper_config_dict, "new.yaml").with_suffix(
+        ".json"), write_config(paper_config_dict, "new.yaml"))
+    old = run_cli("info", "--json", write_config(data, "old.yaml").with_suffix(".json"),
+                  write_config(data, "old.yaml"))
+    assert new.returncode == old.returncode == 0 and "note" not in new.stderr
+    notes = [ln for ln in old.stderr.splitlines() if ln.startswith("auvsym: note:")]
+    assert len(notes) == 1 and "controller.settings" in notes[0], old.stderr
+    assert new.stdout.replace("new.yaml", "old.yaml") == old.stdout
+    data["gains"]["k1"] = -1.0
+    bad = run_cli("info", write_config(data, "bad.yaml"))
+    assert bad.returncode == 2 and "gains.k1" in bad.stderr
+    assert "controller.settings.gains" not in bad.stderr
+    both = copy.deepcopy(paper_config_dict)
+    both["gains"] = both["controller"]["settings"]["gains"]
+    twice = run_cli("info", write_config(both, "both.yaml"))
+    assert twice.returncode == 2 and "given twice" in twice.stderr
 
 
 def test_bad_yaml_names_the_line(run_cli, tmp_path):
@@ -134,25 +166,25 @@ def test_a_directory_as_config_is_reported_as_a_directory(tmp_path):
 
 
 def test_duplicate_top_level_key_is_an_error_naming_key_and_lines(tmp_path):
-    text = PAPER_CONFIG.read_text() + "\ngains:\n  k1: 2\n  ks: 1\n  alpha: 1\n  beta: 1\n"
+    text = PAPER_CONFIG.read_text() + "\nregion:\n  R_op: 0.5\n"
     p = tmp_path / "dup.yaml"
     p.write_text(text)
-    first = 1 + text.splitlines().index("gains:                               # printed as "
-                                        "diagonal matrices from these vectors")
-    second = len(text.splitlines()) - 4
+    first = 1 + next(i for i, ln in enumerate(text.splitlines()) if ln.startswith("region:"))
+    second = len(text.splitlines()) - 1
     code, _, err = _main("info", p)
     line = _one_error_line(err)
-    assert code == 2 and "duplicate key `gains`" in line, line
+    assert code == 2 and "duplicate key `region`" in line, line
     assert f"line {second}" in line and f"first at line {first}" in line, line
 
 
 def test_duplicate_nested_key_names_its_mapping(tmp_path):
     p = tmp_path / "dup.yaml"
-    p.write_text(PAPER_CONFIG.read_text().replace("  k1: [1, 1, 0.5, 3, 3, 5]\n",
-                                                  "  k1: [1, 1, 0.5, 3, 3, 5]\n  k1: 2\n"))
+    p.write_text(PAPER_CONFIG.read_text().replace("      k1: [1, 1, 0.5, 3, 3, 5]\n",
+                                                  "      k1: [1, 1, 0.5, 3, 3, 5]\n"
+                                                  "      k1: 2\n"))
     code, _, err = _main("info", p)
     line = _one_error_line(err)
-    assert code == 2 and "duplicate key `k1` in `gains`" in line, line
+    assert code == 2 and "duplicate key `k1` in `controller.settings.gains`" in line, line
 
 
 def test_yaml_tags_are_never_evaluated(tmp_path):
@@ -171,13 +203,13 @@ def _set(d, path, value):
 
 @pytest.mark.parametrize("path,value,needle", [
     (["region", "R_op"], float("inf"), "region.R_op"),
-    (["network", "V_hat0", "high"], float("inf"), "network.V_hat0.high"),
-    (["gains", "k1"], [1, 1, float("nan"), 3, 3, 5], "gains.k1[2]"),
-    (["gains", "beta"], float("nan"), "gains.beta"),
+    (RISE + ["network", "V_hat0", "high"], float("inf"), "controller.settings.network.V_hat0.high"),
+    (RISE + ["gains", "k1"], [1, 1, float("nan"), 3, 3, 5], "controller.settings.gains.k1[2]"),
+    (RISE + ["gains", "beta"], float("nan"), "controller.settings.gains.beta"),
     (["simulation", "rtol"], float("nan"), "simulation.rtol"),
     (["initial_state", "eta"], [float("nan"), 2, 0, 0, 0, 0], "initial_state.eta[0]"),
     (["trajectories", 0, "horizon"], float("inf"), "trajectories[0].horizon"),
-    (["network", "Gamma1"], float("-inf"), "network.Gamma1"),
+    (RISE + ["network", "Gamma1"], float("-inf"), "controller.settings.network.Gamma1"),
     (["disturbance", "noise", "bandwidth"], float("nan"), "disturbance.noise.bandwidth"),
     (["region", "r_dot_max"], float("inf"), "region.r_dot_max"),
 ], ids=lambda v: None)
@@ -192,7 +224,7 @@ def test_non_finite_numbers_are_refused_naming_the_key(paper_config_dict, write_
 
 def test_uniform_interval_that_overflows_is_refused(paper_config_dict, write_config):
     data = copy.deepcopy(paper_config_dict)
-    data["network"]["V_hat0"].update(low=-1e308, high=1e308)
+    rise_section(data, "network")["V_hat0"].update(low=-1e308, high=1e308)
     code, _, err = _main("info", write_config(data))
     line = _one_error_line(err)
     assert code == 2 and "network.V_hat0" in line and "overflows" in line, line
@@ -201,7 +233,7 @@ def test_uniform_interval_that_overflows_is_refused(paper_config_dict, write_con
 @pytest.mark.parametrize("path,n,what", [
     (["initial_state", "eta"], 5, "values"),
     (["initial_state", "nu"], 7, "values"),
-    (["gains", "k1"], 5, "values"),
+    (RISE + ["gains", "k1"], 5, "values"),
     (["trajectories", 0, "eta_d"], 5, "expressions"),
 ])
 def test_wrong_length_says_exactly_6_once(paper_config_dict, write_config, path, n, what):
@@ -216,7 +248,7 @@ def test_wrong_length_says_exactly_6_once(paper_config_dict, write_config, path,
 
 def test_a_union_type_mismatch_is_one_message(paper_config_dict, write_config):
     data = copy.deepcopy(paper_config_dict)
-    data["gains"]["alpha"] = "fast"
+    rise_section(data, "gains")["alpha"] = "fast"
     code, _, err = _main("info", write_config(data))
     line = _one_error_line(err)
     assert code == 2 and "gains.alpha: expected a number or a list of numbers; received 'fast'" \

@@ -19,6 +19,7 @@ from helpers import PAPER_CONFIG, ROOT
 from auvsym import _io
 from auvsym.cli import main as cli_main
 from auvsym.cli.common import COMMAND_EXIT_CODES, EXIT_CODES, Stages, config_fingerprint
+from auvsym.config.schema import rise_section
 from auvsym.errors import (
     AuvsymError,
     CodegenError,
@@ -407,7 +408,7 @@ def test_the_fingerprint_follows_the_config_not_its_folder(tmp_path, paper_confi
     b = config_fingerprint(from_dict(copy.deepcopy(paper_config_dict), base_dir="/b"))
     assert a == b and len(a["sha256"]) == 64
     d = copy.deepcopy(paper_config_dict)
-    d["gains"]["k1"] = [2 * v for v in d["gains"]["k1"]]
+    rise_section(d, "gains")["k1"] = [2 * v for v in rise_section(d, "gains")["k1"]]
     c = config_fingerprint(from_dict(d))
     assert c["sha256"] != a["sha256"]
     assert [k for k in a["sections"] if a["sections"][k] != c["sections"][k]] == ["gains"]
@@ -449,7 +450,7 @@ def test_simulate_refuses_a_check_made_for_another_config(monkeypatch, tmp_path,
     check = tmp_path / "check.json"
     check.write_text(json.dumps(_fake_check(fp["sections"])))
     d = copy.deepcopy(paper_config_dict)
-    d["gains"]["k1"] = [2 * v for v in d["gains"]["k1"]]
+    rise_section(d, "gains")["k1"] = [2 * v for v in rise_section(d, "gains")["k1"]]
     d["region"]["R_op"] = 0.5
     code, _, err = run_main("simulate", write_config(d), "--out", tmp_path / "run",
                             "--check-json", check)
@@ -492,7 +493,7 @@ def test_check_gains_records_the_hash_and_simulate_refuses_it_after_k1_doubles(
     fp = config_fingerprint(load(PAPER_CONFIG))
     assert d["config_sha256"] == fp["sha256"] and d["config_sections_sha256"] == fp["sections"]
     doubled = copy.deepcopy(paper_config_dict)
-    doubled["gains"]["k1"] = [2 * v for v in doubled["gains"]["k1"]]
+    rise_section(doubled, "gains")["k1"] = [2 * v for v in rise_section(doubled, "gains")["k1"]]
     code, _, err = run_main("simulate", write_config(doubled), "--out", tmp_path / "run",
                             "--check-json", check, "--quiet")
     assert code == 2 and "section `gains`" in one_error_line(err), err

@@ -15,7 +15,8 @@ import pytest
 
 import auvsym
 from auvsym import config as cfgmod
-from auvsym.control import controller_factory
+from auvsym.control import ControllerContext, controller_factory
+from auvsym.control import pid as pid_mod
 from auvsym.control.baselines import linear_part
 from auvsym.control.computed_torque import ComputedTorque
 from auvsym.control.pid import PID
@@ -232,26 +233,44 @@ def test_rise_equals_rise_nn_with_the_network_frozen_at_zero(paper_config_dict):
     assert np.max(np.abs(ra.e1)) > 1e-2  # the runs are not trivially zero
 
 
-def test_configs_select_the_baselines_and_refuse_bad_settings(paper_config_dict):
+def test_factories_take_their_settings_and_refuse_bad_ones(paper_config_dict):
     cfg = cfgmod.from_dict(paper_config_dict)
+    ctx = ControllerContext.of(cfg)
     for name, cls in (("rise", Rise), ("pid", PID), ("computed_torque", ComputedTorque),
                       ("smc", SlidingMode)):
-        c = cfg.model_copy(update={"controller": cfgmod.schema.ControllerConfig(type=name)})
-        assert isinstance(controller_factory(name)(c), cls)
+        assert isinstance(controller_factory(name)({}, ctx), cls)
     # the default PID is the RISE law's linear part (ks + 1, (ks + 1)(k1 + alpha), ...)
-    c = cfg.model_copy(update={"controller": cfgmod.schema.ControllerConfig(type="pid")})
-    pid = controller_factory("pid")(c)
+    pid = controller_factory("pid")({}, ctx)
     ks, k1, al = (np.asarray(GAINS[k], float) for k in ("ks", "k1", "alpha"))
     assert np.allclose(pid.gains["kd"], ks + 1)
     assert np.allclose(pid.gains["kp"], (ks + 1) * (k1 + al))
     assert np.allclose(pid.gains["ki"], (ks + 1) * al * k1)
-    c = cfg.model_copy(update={"controller": cfgmod.schema.ControllerConfig(
-        type="smc", settings={"phi": 0.02})})
-    smc = controller_factory("smc")(c)
+    smc = controller_factory("smc")({"phi": 0.02}, ctx)
     assert np.allclose(smc.gains["k"], (ks + 1) * 0.02) and np.allclose(smc.gains["lambda"], k1)
-    bad = cfgmod.schema.ControllerConfig(type="smc", settings={"kk": 1})
     with pytest.raises(ConfigError, match="kk"):
-        controller_factory("smc")(cfg.model_copy(update={"controller": bad}))
-    bad = cfgmod.schema.ControllerConfig(type="pid", settings={"kp": [1, 2]})
+        controller_factory("smc")({"kk": 1}, ctx)
     with pytest.raises(ConfigError, match=r"controller.settings.kp"):
-        controller_factory("pid")(cfg.model_copy(update={"controller": bad}))
+        controller_factory("pid")({"kp": [1, 2]}, ctx)
+    # the rise_nn factory takes its own gains and network (as a config holds them)
+    rise_nn = controller_factory("rise_nn")(cfg.controller_settings(), ctx)
+    assert np.allclose(rise_nn.gains["ks"], ks)
+    with pytest.raises(ConfigError, match=r"controller.settings.*network"):
+        controller_factory("rise_nn")({"gains": cfg.gains}, ctx)
+
+
+def test_a_baseline_config_needs_no_rise_gains_when_it_sets_its_own(paper_config_dict):
+    """A pid config names only its own gains; with some missing and no RISE gains to derive
+    them from, the message names the missing key."""
+    d = copy.deepcopy(paper_config_dict)
+    d["controller"] = {"type": "pid", "settings": {"kp": 2.0, "ki": 0.5, "kd": 3.0}}
+    pb = auvsym.build_problem(d)
+    assert pb.config.gains is None and pb.config.network is None
+    assert np.allclose(pb.controller.gains["kp"], 2.0)
+    assert np.allclose(pb.controller.gains["integral_limit"], pid_mod.WINDUP_ERROR * 2.0 / 0.5)
+    d["controller"]["settings"].pop("kd")
+    with pytest.raises(ConfigError, match=r"controller.settings.kd: missing"):
+        auvsym.build_problem(d)
+    # a rise_nn config without its settings names them
+    d["controller"] = {"type": "rise_nn"}
+    with pytest.raises(ConfigError, match=r"controller.settings.gains: missing"):
+        auvsym.build_problem(d)

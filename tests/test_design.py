@@ -40,9 +40,10 @@ def hold_config(eta0, R_op=0.3, **over) -> dict:
         "vehicle": str(DATA / "toy_linear.yaml"),
         "trajectories": [{"name": "hold", "eta_d": ["0"] * 6, "horizon": 10.0}],
         "disturbance": {"model": "none"},
-        "gains": {"k1": K1, "ks": 50.0, "alpha": ALPHA, "beta": 1.0},
-        "network": {"hidden": 2, "Gamma1": 1.0, "Gamma2": 1.0, "W_B": 0.01, "V_B": 0.01,
-                    "W_hat0": {"kind": "zeros"}, "V_hat0": {"kind": "zeros"}},
+        "controller": {"type": "rise_nn", "settings": {
+            "gains": {"k1": K1, "ks": 50.0, "alpha": ALPHA, "beta": 1.0},
+            "network": {"hidden": 2, "Gamma1": 1.0, "Gamma2": 1.0, "W_B": 0.01, "V_B": 0.01,
+                        "W_hat0": {"kind": "zeros"}, "V_hat0": {"kind": "zeros"}}}},
         "initial_state": {"eta": list(map(float, eta0))},
         "region": {"R_op": R_op, "r_dot_max": 1.0},
         "estimation": {"samples": 2000, "seed": 0, "multistart": 4},

@@ -50,3 +50,22 @@ def test_example_config_comment_quotes_what_info_computes():
     quoted = float(re.search(r"gives \|\|z\(0\)\|\| = ([0-9.]+)", text).group(1))
     z0 = auvsym.build_problem(PAPER_CONFIG).initial_errors()["z_norm"]
     assert quoted == float(f"{z0:.4g}")
+
+
+def test_config_reference_is_the_schema():
+    """docs/config.md's key tables are what the schema generates, and name every key of every
+    section model (a new key without a row fails here)."""
+    from auvsym.config import reference, schema
+
+    text = (ROOT / "docs" / "config.md").read_text(encoding="utf-8")
+    i, j = text.index(reference.BEGIN) + len(reference.BEGIN), text.index(reference.END)
+    assert text[i:j].strip() == reference.tables().strip(), (
+        "docs/config.md is stale: run `python -m auvsym.config.reference --write "
+        "docs/config.md`")
+    block = text[i:j]
+    for _heading, _path, model in reference.SECTIONS:
+        for name, field in model.model_fields.items():
+            assert f"| `{field.alias or name}` |" in block, (model.__name__, name)
+    for name in schema.Config.model_fields:
+        if name not in ("base_dir", "gains", "network"):
+            assert f"| `{name}` |" in block, name

@@ -18,6 +18,7 @@ from helpers import PAPER_CONFIG
 
 import auvsym
 from auvsym._casadi.compile_cache import find_compiler
+from auvsym.config.schema import rise_section
 from auvsym.control.rise_nn import GAINS
 from auvsym.errors import CodegenError, ConfigError
 from auvsym.export import embedded
@@ -540,9 +541,9 @@ ROV_PATH = ["1.5*sin(t/6)", "1.5*(1 - cos(t/6))", "0.5*(1 - cos(t/20))", "0.05*s
 def _rov_config(rule="scaled"):
     d = copy.deepcopy(yaml.safe_load(PAPER_CONFIG.read_text()))
     d["vehicle"] = "bluerov2_heavy"
-    d["gains"] = {"k1": [2] * 6, "ks": [300, 300, 300, 30, 30, 30], "alpha": [2] * 6,
-                  "beta": [2, 2, 2, 0.2, 0.2, 0.2]}
-    d["network"].update(Gamma1=10, Gamma2=1, W_B=1e4, V_B=1e3)
+    d["controller"]["settings"]["gains"] = {"k1": [2] * 6, "ks": [300, 300, 300, 30, 30, 30],
+                                            "alpha": [2] * 6, "beta": [2, 2, 2, 0.2, 0.2, 0.2]}
+    rise_section(d, "network").update(Gamma1=10, Gamma2=1, W_B=1e4, V_B=1e3)
     d["trajectories"][0].update(eta_d=ROV_PATH, horizon=20.0)
     d["simulation"].update(rate=500.0, allocation=rule)
     return d
@@ -797,7 +798,7 @@ def test_head_function_is_the_step_around_the_network(problem):
 def test_kernel_choice_follows_the_adaptation_gains(paper_config_dict, tmp_path, problem):
     assert embedded.loops_apply(problem.controller)
     d = copy.deepcopy(paper_config_dict)
-    d["network"]["Gamma1"] = np.diag([2000.0, 1000, 1000, 1000, 1000, 1000]).tolist()
+    rise_section(d, "network")["Gamma1"] = np.diag([2000.0, 1000, 1000, 1000, 1000, 1000]).tolist()
     aniso = auvsym.build_problem(auvsym.config.from_dict(d, base_dir=PAPER_CONFIG.parent))
     assert not embedded.loops_apply(aniso.controller)
     res = embedded.export(aniso, tmp_path / "a", vectors_horizon=0.01)

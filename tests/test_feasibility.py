@@ -11,6 +11,7 @@ from helpers import EXAMPLES, PAPER_CONFIG
 from scipy.optimize import lsq_linear
 
 import auvsym
+from auvsym.config.schema import rise_section
 from auvsym.model.actuation import allocation_matrix_of, thrusters_of
 from auvsym.model.vehicles import load_vehicle
 from auvsym.verify import check_gains
@@ -35,8 +36,8 @@ def _config(eta_d=("0.5*sin(w*t)", "0", "0", "0", "0", "0"), w=(0.05, 0.1), dist
     d["trajectories"] = [{"name": "surge", "eta_d": list(eta_d), "horizon": horizon,
                           "parameters": {"w": list(w)}}]
     d["disturbance"] = disturbance or {"model": "none"}
-    d["gains"] = {"k1": 2, "ks": 300, "alpha": 2, "beta": 2}
-    d["network"].update(Gamma1=10, Gamma2=1, W_B=1e4, V_B=1e3)
+    d["controller"]["settings"]["gains"] = {"k1": 2, "ks": 300, "alpha": 2, "beta": 2}
+    rise_section(d, "network").update(Gamma1=10, Gamma2=1, W_B=1e4, V_B=1e3)
     d["initial_state"] = {"eta": [0, 0, 0, 0, 0, 0], "nu": [0, 0, 0, 0, 0, 0]}
     return d
 

@@ -124,7 +124,7 @@ def test_no_analysis_for_a_controller_without_a_proof(tmp_path):
     import yaml
 
     data = yaml.safe_load((EXAMPLES["fischer2011"]).read_text())
-    data["controller"] = {"type": "pid"}
+    data["controller"] = {"type": "pid", "settings": {"kp": 1.0, "ki": 0.1, "kd": 1.0}}
     pb = auvsym.build_problem(data)
     assert pb.analysis is None
     with pytest.raises(ConfigError, match="rise_nn"):

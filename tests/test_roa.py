@@ -18,6 +18,7 @@ from scipy.stats import binomtest
 import auvsym
 from auvsym import config as cfgmod
 from auvsym.cli.main import main
+from auvsym.config.schema import rise_section
 from auvsym.sim.montecarlo import ProblemSource, problem_for
 from auvsym.sim.roa import clopper_pearson_lower, direction, radius_map_for
 from auvsym.verify.conditions import initial_y
@@ -152,7 +153,7 @@ def test_roa_cli_end_to_end(tmp_path, capsys, check_json):
 def test_roa_refuses_check_json_of_another_config(tmp_path, capsys, check_json):
     check = json.loads(check_json.read_text())
     data = yaml.safe_load(PAPER_CONFIG.read_text())
-    data["gains"]["ks"] = [5000] * 6
+    rise_section(data, "gains")["ks"] = [5000] * 6
     data["vehicle"] = "nps_auv"
     other = tmp_path / "other.yaml"
     other.write_text(yaml.safe_dump(data))

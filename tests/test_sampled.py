@@ -21,6 +21,7 @@ from scipy.linalg import expm
 
 import auvsym
 from auvsym import config as cfgmod
+from auvsym.config.schema import rise_section
 from auvsym.sim import simulate
 from auvsym.verify.record import CheckRecord
 from auvsym.verify.sampled import fast_mode_limit, rate_needed, sampled_condition
@@ -212,7 +213,7 @@ def _absurd_config(tmp_path: Path) -> Path:
     2500 Hz) for 1 s, and few check-gains samples."""
     data = yaml.safe_load(LINEAR.read_text())
     data["vehicle"] = str(TOY)
-    data["gains"]["ks"] = 1.0e4
+    rise_section(data, "gains")["ks"] = 1.0e4
     data["estimation"] = {"samples": 100, "seed": 0, "multistart": 1}
     data["simulation"].update(mode="sampled", rate=50.0, horizon=1.0, output_dt=0.02)
     cfg = tmp_path / "absurd.yaml"

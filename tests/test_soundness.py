@@ -20,6 +20,7 @@ import pytest
 from helpers import toy_config
 
 import auvsym
+from auvsym.config.schema import rise_section
 from auvsym.control import network as nn
 from auvsym.model import kinematics as kin
 from auvsym.verify import BoundSettings, Figure, check, estimate_bounds
@@ -191,7 +192,7 @@ def toy_feasible():
     amp = 0.1
     cfg = toy_config(amplitude=amp, initial_state={"eta": [0.0] * 6,
                                                    "nu": [amp * 0.8, 0, 0, 0, 0, 0]})
-    cfg["network"].update(W_B=1e-4, V_B=1e-4, Gamma1=1.0, Gamma2=1.0)
+    rise_section(cfg, "network").update(W_B=1e-4, V_B=1e-4, Gamma1=1.0, Gamma2=1.0)
     problem = auvsym.build_problem(cfg)
     b = estimate_bounds(problem, BoundSettings(samples=300, multistart=1, compile=False))
     return problem, b

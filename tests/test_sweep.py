@@ -11,6 +11,7 @@ import pytest
 from helpers import PAPER_CONFIG
 
 from auvsym.cli.main import main
+from auvsym.config.schema import rise_section
 from auvsym.errors import ConfigError
 from auvsym.sim.montecarlo import ProblemSource, problem_for
 from auvsym.sim.sweep import grid_points, parse_grid
@@ -89,7 +90,7 @@ def test_sweep_check_matches_check_gains(tmp_path):
                  "--out", str(out)]) == 0
     data = json.loads((out / "sweep.json").read_text())
     cfg = yaml.safe_load(PAPER_CONFIG.read_text())
-    cfg["gains"]["ks"] = [5000.0] * 6
+    rise_section(cfg, "gains")["ks"] = [5000.0] * 6
     cfg["vehicle"] = "nps_auv"
     path = tmp_path / "c.yaml"
     path.write_text(yaml.safe_dump(cfg))

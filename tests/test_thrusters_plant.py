@@ -12,6 +12,7 @@ import pytest
 from helpers import EXAMPLES
 
 import auvsym
+from auvsym.config.schema import rise_section
 from auvsym.errors import ConfigError
 from auvsym.model.disturbance import Disturbance
 from auvsym.model.vehicles import load_vehicle
@@ -27,8 +28,8 @@ ROV_GAINS = {"k1": [2] * 6, "ks": [500, 500, 500, 50, 50, 50], "alpha": [2] * 6,
 def _rov_config(paper, eta_d, horizon=10.0, **sim):
     d = copy.deepcopy(paper)
     d["vehicle"] = "bluerov2_heavy"
-    d["gains"] = ROV_GAINS
-    d["network"].update(Gamma1=10, Gamma2=1, W_B=1e4, V_B=1e3)
+    d["controller"]["settings"]["gains"] = ROV_GAINS
+    rise_section(d, "network").update(Gamma1=10, Gamma2=1, W_B=1e4, V_B=1e3)
     d["trajectories"][0].update(eta_d=eta_d, horizon=horizon)
     d["initial_state"] = {"eta": [0] * 6, "nu": [0] * 6}
     d["simulation"].update(horizon=horizon, mode="sampled", rate=500.0, **sim)

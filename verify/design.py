@@ -52,6 +52,7 @@ from typing import Any
 import numpy as np
 
 from auvsym.analysis import proof
+from auvsym.config.schema import rise_section
 from auvsym.model import kinematics as kin
 from auvsym.verify.bounds import BoundSettings, zeta5_terms
 from auvsym.verify.conditions import REPORTED_ONLY, initial_y
@@ -230,10 +231,11 @@ def fit_ideal_weights(problem, n_times: int = 2001) -> dict:
 def _variant(data: dict, *, k1: float, alpha: float, beta: float, ks: float, g1: float,
              g2: float, W_B: float, V_B: float, R_op: float) -> dict:
     out = copy.deepcopy(data)
-    out["gains"] = {"k1": float(k1), "ks": float(ks), "alpha": float(alpha), "beta": float(beta)}
-    net = dict(out["network"])
-    net.update(Gamma1=float(g1), Gamma2=float(g2), W_B=float(W_B), V_B=float(V_B))
-    out["network"] = net
+    gains = rise_section(out, "gains")
+    gains.clear()
+    gains.update(k1=float(k1), ks=float(ks), alpha=float(alpha), beta=float(beta))
+    rise_section(out, "network").update(Gamma1=float(g1), Gamma2=float(g2), W_B=float(W_B),
+                                        V_B=float(V_B))
     reg = dict(out.get("region") or {})
     reg["R_op"] = float(R_op)
     out["region"] = reg

@@ -10,12 +10,14 @@ header says where the file comes from.
 
 from __future__ import annotations
 
+import copy
 import math
 import os
 from pathlib import Path
 
 import yaml
 
+from auvsym.config.schema import rise_section
 from auvsym.errors import ConfigError
 
 __all__ = ["SuggestedConfig", "config_with_suggested_gains", "render"]
@@ -57,10 +59,11 @@ def config_with_suggested_gains(data: dict, suggested: dict, *, source: str | os
                                 target: str | os.PathLike) -> SuggestedConfig:
     """The config mapping ``data`` (read from ``source``) with the suggested gains of a
     check-gains result (its ``suggested`` entry), to be written at ``target``."""
-    if not isinstance(data, dict) or not isinstance(data.get("gains"), dict):
-        raise ConfigError(f"{source}: expected a mapping with a `gains` section")
-    out = dict(data)
-    gains = dict(data["gains"])
+    out = copy.deepcopy(data)
+    if not isinstance(out, dict) or not rise_section(out, "gains"):
+        raise ConfigError(f"{source}: expected a mapping with the rise_nn gains "
+                          f"(controller.settings.gains)")
+    gains = rise_section(out, "gains")
     replaced: dict[str, float] = {}
     for key in ("alpha", "beta", "ks"):
         value = suggested.get(key)
@@ -68,7 +71,6 @@ def config_with_suggested_gains(data: dict, suggested: dict, *, source: str | os
             continue
         gains[key] = _like(gains.get(key), float(value))
         replaced[key] = float(value)
-    out["gains"] = gains
     if "vehicle" in out:
         out["vehicle"] = _vehicle_path(out["vehicle"], Path(source).resolve().parent,
                                        Path(target).parent)

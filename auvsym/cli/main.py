@@ -220,6 +220,12 @@ def _one_line(text: str) -> str:
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
     """Warnings as one line, ``auvsym: warning: ...`` (not Python's two-line form that quotes
     the source line)."""
+    from auvsym.config.schema import ConfigDeprecation
+
+    if issubclass(category, ConfigDeprecation):  # about the user's file, not auvsym's code
+        print(f"auvsym: note: {_one_line(str(message))}", file=sys.stderr if file is None
+              else file)
+        return
     where = f"{os.path.basename(str(filename))}:{lineno}"
     print(f"auvsym: warning: {category.__name__}: {_one_line(str(message))} ({where})",
           file=sys.stderr if file is None else file)

@@ -9,7 +9,10 @@ text here and parsed later by :mod:`auvsym.model.expressions` (an ``ast`` whitel
 
 from __future__ import annotations
 
+import copy
 import math
+import re
+import warnings
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union, cast
 
@@ -41,6 +44,9 @@ __all__ = [
     "EstimationConfig",
     "SimulationConfig",
     "ControllerConfig",
+    "ConfigDeprecation",
+    "RISE_SECTIONS",
+    "rise_section",
     "load",
     "load_yaml",
     "read_text",
@@ -288,6 +294,25 @@ class NetworkConfig(_Model):
             raise ConfigError(f"network.{which}: must be symmetric positive definite")
         return a
 
+    @model_validator(mode="after")
+    def _in_the_balls(self):
+        """Gamma1, Gamma2 valid; W_hat(0), V_hat(0) of their shapes and inside the balls."""
+        for which in ("Gamma1", "Gamma2"):
+            self.gamma_matrix(which)
+        W0 = self.W_hat0.build((self.hidden + 1, 6), "network.W_hat0")
+        V0 = self.V_hat0.build((NN_INPUT_SIZE, self.hidden), "network.V_hat0")
+        with np.errstate(over="ignore"):  # an overflow is inf, which exceeds any ball
+            W2, V2 = float(np.sum(W0**2)), float(np.sum(V0**2))
+        if W2 > self.W_B:
+            raise ConfigError(f"network.W_hat0: ||W_hat(0)||_F^2 = {W2:.6g} exceeds "
+                              f"network.W_B = {self.W_B:.6g}; the initial estimate must lie in "
+                              f"the projection ball")
+        if V2 > self.V_B:
+            raise ConfigError(f"network.V_hat0: ||V_hat(0)||_F^2 = {V2:.6g} exceeds "
+                              f"network.V_B = {self.V_B:.6g}; the initial estimate must lie in "
+                              f"the projection ball")
+        return self
+
 
 class InitialStateConfig(_Model):
     """Initial vehicle state."""
@@ -340,10 +365,10 @@ class SimulationConfig(_Model):
 
 
 class ControllerConfig(_Model):
-    """Which registered controller runs (:mod:`auvsym.control`) and its own settings.
-
-    ``rise_nn`` (the default, the paper's law) takes its numbers from the ``gains`` and
-    ``network`` sections; any other controller validates ``settings`` with its own schema.
+    """Which registered controller runs and its own settings. rise_nn (the default, the
+    paper's law) has settings {gains, network} (below); every other controller validates
+    its settings with its own schema (docs/compare.md). (The loader keeps rise_nn's two as
+    Config.gains and Config.network.)
     """
 
     type: str = Field("rise_nn", description="registered controller name")
@@ -354,46 +379,124 @@ class ControllerConfig(_Model):
 class Config(_Model):
     """A complete auvsym configuration."""
 
-    vehicle: str = Field(..., description="built-in vehicle name or path to a vehicle YAML")
-    trajectories: list[TrajectoryConfig] = Field(..., min_length=1)
+    vehicle: str = Field(..., description="built-in vehicle name or path to a vehicle YAML "
+                         "(relative to the config's folder)")
+    trajectories: list[TrajectoryConfig] = Field(
+        ..., min_length=1, description="the set of desired trajectories (at least one)")
     # default_factory=<model class>: see the note in DisturbanceConfig
     disturbance: DisturbanceConfig = Field(
-        default_factory=DisturbanceConfig)  # type: ignore[arg-type]
-    gains: GainsConfig
-    network: NetworkConfig
-    initial_state: InitialStateConfig
-    region: RegionConfig
+        default_factory=DisturbanceConfig,  # type: ignore[arg-type]
+        description="the disturbance tau_d")
+    # the rise_nn controller's settings (written under controller.settings, or top-level as
+    # before 2026-12-25), validated here: from_dict moves them (see _place_rise_sections)
+    gains: GainsConfig | None = Field(None, description="RISE gains (controller.settings.gains)")
+    network: NetworkConfig | None = Field(
+        None, description="the NN feedforward (controller.settings.network)")
+    initial_state: InitialStateConfig = Field(..., description="x(0) of the vehicle")
+    region: RegionConfig = Field(..., description="the operating region of the proof")
     estimation: EstimationConfig = Field(
-        default_factory=EstimationConfig)  # type: ignore[arg-type]
+        default_factory=EstimationConfig,  # type: ignore[arg-type]
+        description="check-gains' sampling estimator")
     simulation: SimulationConfig = Field(
-        default_factory=SimulationConfig)  # type: ignore[arg-type]
+        default_factory=SimulationConfig,  # type: ignore[arg-type]
+        description="simulate, roa, sweep and compare")
     controller: ControllerConfig = Field(
-        default_factory=ControllerConfig)  # type: ignore[arg-type]
+        default_factory=ControllerConfig,  # type: ignore[arg-type]
+        description="the controller and its settings")
     base_dir: str = Field(".", exclude=True, description="directory of the config file "
                           "(set by the loader; vehicle paths are relative to it)")
 
     @model_validator(mode="after")
     def _cross_checks(self):
-        net = self.network
-        for which in ("Gamma1", "Gamma2"):
-            net.gamma_matrix(which)
-        W0 = net.W_hat0.build((net.hidden + 1, 6), "network.W_hat0")
-        V0 = net.V_hat0.build((NN_INPUT_SIZE, net.hidden), "network.V_hat0")
-        with np.errstate(over="ignore"):  # an overflow is inf, which exceeds any ball
-            W2, V2 = float(np.sum(W0**2)), float(np.sum(V0**2))
-        if W2 > net.W_B:
-            raise ConfigError(f"network.W_hat0: ||W_hat(0)||_F^2 = {W2:.6g} exceeds "
-                              f"network.W_B = {net.W_B:.6g}; the initial estimate must lie in "
-                              f"the projection ball")
-        if V2 > net.V_B:
-            raise ConfigError(f"network.V_hat0: ||V_hat(0)||_F^2 = {V2:.6g} exceeds "
-                              f"network.V_B = {net.V_B:.6g}; the initial estimate must lie in "
-                              f"the projection ball")
+        if self.controller.type == "rise_nn":
+            for key in RISE_SECTIONS:
+                if getattr(self, key) is None:
+                    raise ConfigError(f"controller.settings.{key}: missing; the rise_nn "
+                                      f"controller needs {RISE_SECTIONS[key]}")
         th = self.initial_state.eta[4]
         if abs(np.cos(th)) < self.region.cos_min:
             raise ConfigError(f"initial_state.eta[4]: pitch theta = {th} rad is at the Euler "
                               f"singularity (|cos(theta)| < region.cos_min)")
         return self
+
+    def to_data(self) -> dict[str, Any]:
+        """The config as a mapping in the current spelling (rise_nn's gains and network
+        under ``controller.settings``), which :func:`from_dict` reads back to an equal
+        config."""
+        data = self.model_dump()
+        if self.controller.type == "rise_nn":
+            settings = data["controller"]["settings"]
+            for key in RISE_SECTIONS:
+                settings[key] = data.pop(key)
+        return data
+
+    def controller_settings(self) -> dict[str, Any]:
+        """The settings the configured controller's factory takes: for ``rise_nn`` its
+        validated ``gains`` and ``network``, for any other ``controller.settings``."""
+        if self.controller.type == "rise_nn":
+            return {"gains": self.gains, "network": self.network,
+                    **dict(self.controller.settings)}
+        return dict(self.controller.settings)
+
+
+#: The sections of the rise_nn controller's settings, and what each holds.
+RISE_SECTIONS = {"gains": "its gains (k1, ks, alpha, beta)",
+                 "network": "its network (hidden, Gamma1, Gamma2, W_B, V_B, W_hat0, V_hat0)"}
+
+
+def rise_section(data: dict, key: str) -> dict:
+    """The mapping the raw config ``data`` holds rise_nn's ``key`` ("gains" or "network")
+    in, to read or change in place: ``controller.settings.<key>``, or the top-level ``key``
+    of the old spelling where the file uses it. A file with neither gets the new one."""
+    if key not in RISE_SECTIONS:
+        raise ValueError(f"rise_section: `key` must be one of {', '.join(RISE_SECTIONS)}")
+    if isinstance(data.get(key), dict):
+        return data[key]
+    ctrl = data.setdefault("controller", {"type": "rise_nn"})
+    settings = ctrl.setdefault("settings", {})
+    return settings.setdefault(key, {})
+
+
+class ConfigDeprecation(UserWarning):
+    """A config written in an older spelling that is still read (the CLI prints one line)."""
+
+
+def _place_rise_sections(data: dict, source: str) -> tuple[dict, dict[str, str]]:
+    """``data`` with rise_nn's ``controller.settings.gains`` / ``.network`` moved to the
+    validated top-level fields, and where each was written (for the messages). The top-level
+    spelling (before 2026-12-25) is still read, with one line of notice."""
+    out = dict(data)
+    spelled: dict[str, str] = {}
+    ctrl = out.get("controller")
+    settings = ctrl.get("settings") if isinstance(ctrl, dict) else None
+    rise = not isinstance(ctrl, dict) or ctrl.get("type", "rise_nn") == "rise_nn"
+    if rise and isinstance(ctrl, dict) and isinstance(settings, dict) \
+            and any(k in settings for k in RISE_SECTIONS):
+        settings = dict(settings)
+        for key in RISE_SECTIONS:
+            if key not in settings:
+                continue
+            if key in out:
+                raise ConfigError(f"{source}: controller.settings.{key}: given twice (also as "
+                                  f"the top-level `{key}`, its old spelling); keep one")
+            out[key] = copy.deepcopy(settings.pop(key))
+            spelled[key] = f"controller.settings.{key}"
+        out["controller"] = {**ctrl, "settings": settings}
+    old = [k for k in RISE_SECTIONS if k in data] if rise else []
+    if old:
+        warnings.warn(f"{source}: the top-level {' and '.join(f'`{k}`' for k in old)} "
+                      f"{'are' if len(old) > 1 else 'is'} the old spelling (still read): "
+                      f"write {'them' if len(old) > 1 else 'it'} under `controller.settings` "
+                      f"(docs/config.md)", ConfigDeprecation, stacklevel=3)
+    return out, spelled
+
+
+def _respelled(message: str, spelled: dict[str, str]) -> str:
+    """``message`` with each moved section named where the config wrote it."""
+    for key, where in spelled.items():
+        message = re.sub(rf"(?<![\w.`]){key}\.(?=[A-Za-z_])", f"{where}.", message)
+        message = message.replace(f"`{key}`", f"`{where}`")
+    return message
 
 
 def from_dict(data: Any, base_dir: str | Path = ".", source: str = "config") -> Config:
@@ -404,9 +507,11 @@ def from_dict(data: Any, base_dir: str | Path = ".", source: str = "config") -> 
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: the top level must be a mapping of keys "
                           f"(vehicle, trajectories, gains, ...); received {type(data).__name__}")
+    data, spelled = _place_rise_sections(data, source)
+
     def named(err: ConfigError) -> ConfigError:
-        text = str(err)
-        return err if text.startswith(f"{source}: ") else ConfigError(f"{source}: {text}")
+        text = _respelled(str(err), spelled)
+        return ConfigError(text if text.startswith(f"{source}: ") else f"{source}: {text}")
 
     try:
         return Config.model_validate({**data, "base_dir": str(base_dir)})
@@ -418,7 +523,8 @@ def from_dict(data: Any, base_dir: str | Path = ".", source: str = "config") -> 
             ctx = err.get("ctx") or {}
             if isinstance(ctx.get("error"), ConfigError):
                 raise named(ctx["error"]) from None
-        raise ConfigError(format_validation_error(exc, source, Config)) from None
+        raise ConfigError(_respelled(format_validation_error(exc, source, Config),
+                                     spelled)) from None
 
 
 #: Most values a YAML document may expand to (aliases included); a config has a few hundred.

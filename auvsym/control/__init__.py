@@ -21,11 +21,12 @@ from auvsym.control.base import (
     LAW_OUTPUTS,
     STEP_OUTPUTS,
     Controller,
+    ControllerContext,
     controller_factory,
     controller_names,
     register_controller,
 )
 from auvsym.control.rise_nn import RiseNN
 
-__all__ = ["Controller", "RiseNN", "register_controller", "controller_factory",
+__all__ = ["Controller", "ControllerContext", "RiseNN", "register_controller", "controller_factory",
            "controller_names", "LAW_INPUTS", "LAW_OUTPUTS", "STEP_OUTPUTS"]

@@ -21,7 +21,8 @@ protocol. Adding a controller is one module with a subclass of :class:`Controlle
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
@@ -36,6 +37,7 @@ __all__ = [
     "LAW_OUTPUTS",
     "STEP_OUTPUTS",
     "register_controller",
+    "ControllerContext",
     "controller_factory",
     "controller_names",
 ]
@@ -118,15 +120,61 @@ def check_dt(dt: float) -> None:
 
 
 # ---------------------------------------------------------------------------- registry
+@dataclass(frozen=True)
+class ControllerContext:
+    """What a controller may know of the config besides its own settings.
+
+    Attributes
+    ----------
+    vehicle, base_dir : str
+        The config's vehicle reference and the folder it is relative to: the *nominal* model a
+        model-based controller keeps (:meth:`nominal_vehicle`; the plant may differ).
+    cos_min : float
+        ``region.cos_min``, the pitch guard of J^-1.
+    rise_gains : dict of ndarray (6,) or None
+        The config's RISE gains (k1, ks, alpha, beta), when it has them: the rule the
+        baselines' default gains follow (docs/compare.md "Gains").
+    """
+
+    vehicle: str
+    base_dir: str
+    cos_min: float
+    rise_gains: Mapping[str, np.ndarray] | None = None
+
+    @classmethod
+    def of(cls, config) -> ControllerContext:
+        """The context of a validated :class:`auvsym.config.Config`."""
+        return cls(vehicle=config.vehicle, base_dir=config.base_dir,
+                   cos_min=config.region.cos_min,
+                   rise_gains=None if config.gains is None else config.gains.as_arrays())
+
+    def nominal_vehicle(self):
+        """The vehicle the config names, built afresh: the model a model-based controller
+        keeps."""
+        from auvsym.model.vehicles import load_vehicle
+
+        return load_vehicle(self.vehicle, self.base_dir)
+
+    def require_rise_gains(self, key: str) -> Mapping[str, np.ndarray]:
+        """:attr:`rise_gains`, or a ConfigError naming ``controller.settings.<key>``, which
+        must then be given."""
+        if self.rise_gains is None:
+            raise ConfigError(f"controller.settings.{key}: missing; with no RISE gains in the "
+                              f"config (controller.settings.gains of a rise_nn config) there "
+                              f"is no default to derive it from")
+        return self.rise_gains
+
+
 _REGISTRY: dict[str, Callable[..., Controller]] = {}
 
 
 def register_controller(name: str, factory: Callable[..., Controller]) -> None:
-    """Register ``factory(config) -> Controller`` under ``name``.
+    """Register ``factory(settings, context) -> Controller`` under ``name``.
 
-    ``config`` is the validated :class:`auvsym.config.Config`; a controller's own settings
-    are read from ``config.controller.settings`` (a mapping) by the factory, which validates
-    them and raises :class:`~auvsym.errors.ConfigError` naming the key.
+    ``settings`` is the controller's own mapping (``controller.settings`` of the config,
+    for ``rise_nn`` its validated ``gains`` and ``network``); ``context`` a
+    :class:`ControllerContext`. The factory validates the settings and raises
+    :class:`~auvsym.errors.ConfigError` naming the key (``controller.settings.<key>``).
     """
     if not isinstance(name, str) or not name.isidentifier():
         raise ValueError(f"register_controller: `name` must be an identifier; received {name!r}")

@@ -6,6 +6,7 @@ docs/compare.md "Gains": the linear feedback inside the RISE law of the config's
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, TypeVar
 
@@ -20,10 +21,11 @@ __all__ = ["LinearPart", "linear_part", "validated_settings", "vector6"]
 
 _S = TypeVar("_S", bound=BaseModel)
 
-def validated_settings(schema: type[_S], config) -> _S:
-    """``config.controller.settings`` validated by ``schema``; a ConfigError naming the key."""
+def validated_settings(schema: type[_S], settings) -> _S:
+    """A controller's ``settings`` mapping validated by ``schema``; a ConfigError naming the
+    key (``controller.settings.<key>``)."""
     try:
-        return schema.model_validate(dict(config.controller.settings))
+        return schema.model_validate(dict(settings))
     except ValidationError as exc:
         raise ConfigError(format_validation_error(exc, "controller.settings")) from None
 
@@ -57,7 +59,7 @@ class LinearPart:
     alpha: np.ndarray
 
 
-def linear_part(gains: dict[str, np.ndarray]) -> LinearPart:
+def linear_part(gains: Mapping[str, np.ndarray]) -> LinearPart:
     """:class:`LinearPart` of the RISE gains ``gains`` (k1, ks, alpha as 6-vectors)."""
     k1, ks, alpha = (per_axis(gains[k]) for k in
                      ("k1", "ks", "alpha"))

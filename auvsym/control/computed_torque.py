@@ -26,26 +26,21 @@ Config::
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import casadi as ca
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
-from auvsym.control.base import Controller, register_controller
+from auvsym.control.base import Controller, ControllerContext, register_controller
 from auvsym.control.baselines import linear_part, validated_settings, vector6
 from auvsym.layout import Layout, per_axis
 from auvsym.model import kinematics as kin
 
-__all__ = ["ComputedTorque", "ComputedTorqueSettings", "default_gains", "nominal_vehicle",
-           "from_config", "reference_acceleration"]
+__all__ = ["ComputedTorque", "ComputedTorqueSettings", "default_gains", "from_settings",
+           "reference_acceleration"]
 
 Gain = float | list[float]
-
-
-def nominal_vehicle(config):
-    """The vehicle the config names, built afresh: the model a model-based controller keeps."""
-    from auvsym.model.vehicles import load_vehicle
-
-    return load_vehicle(config.vehicle, config.base_dir)
 
 
 def reference_acceleration(eta, nu, a_ref):
@@ -56,7 +51,7 @@ def reference_acceleration(eta, nu, a_ref):
         ca.mtimes(kin.J_inv_dot_function()(eta, eta_dot), eta_dot)
 
 
-def default_gains(gains: dict, M) -> dict[str, np.ndarray]:
+def default_gains(gains: Mapping[str, np.ndarray], M) -> dict[str, np.ndarray]:
     """kp, kd placing the PD poles at ``-k1`` and ``-(k_s + 1) / m_ii`` (module docstring)."""
     lp = linear_part(gains)
     lam = lp.kd / np.diag(np.asarray(M, float))
@@ -117,16 +112,17 @@ class ComputedTorque(Controller):
                 "model": self.vehicle.name}
 
 
-def from_config(config, vehicle=None) -> ComputedTorque:
-    """``computed_torque`` on the config's vehicle (or ``vehicle``) with default or set gains."""
-    s = validated_settings(ComputedTorqueSettings, config)
-    vehicle = nominal_vehicle(config) if vehicle is None else vehicle
-    g = default_gains(config.gains.as_arrays(), vehicle.M)
-    for key in ("kp", "kd"):
-        value = getattr(s, key)
-        if value is not None:
-            g[key] = vector6(value, key)
+def from_settings(settings, context: ControllerContext, vehicle=None) -> ComputedTorque:
+    """``computed_torque`` on the config's nominal vehicle (or ``vehicle``) with default or
+    set gains."""
+    s = validated_settings(ComputedTorqueSettings, settings)
+    vehicle = context.nominal_vehicle() if vehicle is None else vehicle
+    given = {key: vector6(getattr(s, key), key) for key in ("kp", "kd")
+             if getattr(s, key) is not None}
+    missing = [key for key in ("kp", "kd") if key not in given]
+    g = default_gains(context.require_rise_gains(missing[0]), vehicle.M) if missing else {}
+    g.update(given)
     return ComputedTorque(vehicle, g["kp"], g["kd"])
 
 
-register_controller("computed_torque", from_config)
+register_controller("computed_torque", from_settings)

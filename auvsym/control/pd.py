@@ -25,7 +25,7 @@ from auvsym.errors import ConfigError
 from auvsym.layout import Layout, per_axis
 from auvsym.model import kinematics as kin
 
-__all__ = ["PD", "PDSettings", "from_config"]
+__all__ = ["PD", "PDSettings", "from_settings"]
 
 
 class PDSettings(BaseModel):
@@ -63,9 +63,10 @@ class PD(Controller):
         return self.param_layout.pack(vals)
 
 
-def from_config(config) -> PD:
+def from_settings(settings, context=None) -> PD:
+    """``pd`` with its ``settings`` (kp, kd); the context is not used."""
     try:
-        s = PDSettings.model_validate(dict(config.controller.settings))
+        s = PDSettings.model_validate(dict(settings))
     except ValidationError as exc:
         raise ConfigError(format_validation_error(exc, "controller.settings")) from None
     for key in ("kp", "kd"):
@@ -76,4 +77,4 @@ def from_config(config) -> PD:
     return PD(s.kp, s.kd)
 
 
-register_controller("pd", from_config)
+register_controller("pd", from_settings)

@@ -25,16 +25,25 @@ Config::
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import casadi as ca
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
-from auvsym.control.base import LAW_INPUTS, STEP_OUTPUTS, Controller, check_dt, register_controller
+from auvsym.control.base import (
+    LAW_INPUTS,
+    STEP_OUTPUTS,
+    Controller,
+    ControllerContext,
+    check_dt,
+    register_controller,
+)
 from auvsym.control.baselines import linear_part, validated_settings, vector6
 from auvsym.layout import Layout, per_axis
 from auvsym.model import kinematics as kin
 
-__all__ = ["PID", "PIDSettings", "WINDUP_ERROR", "default_gains", "from_config"]
+__all__ = ["PID", "PIDSettings", "WINDUP_ERROR", "default_gains", "from_settings"]
 
 Gain = float | list[float]
 
@@ -42,7 +51,7 @@ Gain = float | list[float]
 WINDUP_ERROR = 0.5
 
 
-def default_gains(gains: dict) -> dict[str, np.ndarray]:
+def default_gains(gains: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
     """kp, ki, kd of the RISE law's linear part and the default integral limit."""
     lp = linear_part(gains)
     return {"kp": lp.kp, "ki": lp.ki, "kd": lp.kd,
@@ -117,14 +126,18 @@ class PID(Controller):
         return {**super().describe(), **{k: v.tolist() for k, v in self.gains.items()}}
 
 
-def from_config(config) -> PID:
-    """``pid`` with the default gains of the config's ``gains`` or the ones set."""
-    s = validated_settings(PIDSettings, config)
-    g = default_gains(config.gains.as_arrays())
-    for key in ("kp", "ki", "kd", "integral_limit"):
-        value = getattr(s, key)
-        if value is not None:
-            g[key] = vector6(value, key, positive=key != "ki")
+def from_settings(settings, context: ControllerContext) -> PID:
+    """``pid`` with the gains set in ``settings``, the others by the default rule on the
+    config's RISE gains (an integral limit not set: :data:`WINDUP_ERROR` kp / ki)."""
+    s = validated_settings(PIDSettings, settings)
+    given = {key: vector6(getattr(s, key), key, positive=key != "ki")
+             for key in ("kp", "ki", "kd", "integral_limit") if getattr(s, key) is not None}
+    missing = [key for key in ("kp", "ki", "kd") if key not in given]
+    g = default_gains(context.require_rise_gains(missing[0])) if missing else {}
+    g.update(given)
+    if "integral_limit" not in g:
+        with np.errstate(divide="ignore"):
+            g["integral_limit"] = WINDUP_ERROR * g["kp"] / g["ki"]
     if np.any(g["ki"] < 0):
         from auvsym.errors import ConfigError
 
@@ -132,4 +145,4 @@ def from_config(config) -> PID:
     return PID(g["kp"], g["ki"], g["kd"], g["integral_limit"])
 
 
-register_controller("pid", from_config)
+register_controller("pid", from_settings)

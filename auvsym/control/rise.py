@@ -27,13 +27,13 @@ import casadi as ca
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
-from auvsym.control.base import Controller, register_controller
+from auvsym.control.base import Controller, ControllerContext, register_controller
 from auvsym.control.baselines import validated_settings, vector6
 from auvsym.control.rise_nn import GAIN_NAMES, GAINS, gain_vector
 from auvsym.layout import Layout, per_axis
 from auvsym.model import kinematics as kin
 
-__all__ = ["Rise", "RiseSettings", "from_config"]
+__all__ = ["Rise", "RiseSettings", "from_settings"]
 
 Gain = float | list[float]
 
@@ -106,15 +106,15 @@ class Rise(Controller):
         return {**super().describe(), "gains": {k: v.tolist() for k, v in self.gains.items()}}
 
 
-def from_config(config) -> Rise:
-    """``rise`` with the config's ``gains``, overridden by ``controller.settings``."""
-    s = validated_settings(RiseSettings, config)
-    gains = config.gains.as_arrays()
-    for key in GAIN_NAMES:
-        value = getattr(s, key)
-        if value is not None:
-            gains[key] = vector6(value, key)
-    return Rise(gains, cos_min=config.region.cos_min)
+def from_settings(settings, context: ControllerContext) -> Rise:
+    """``rise`` with the config's RISE gains, overridden by its ``settings``."""
+    s = validated_settings(RiseSettings, settings)
+    given = {key: vector6(getattr(s, key), key) for key in GAIN_NAMES
+             if getattr(s, key) is not None}
+    missing = [key for key in GAIN_NAMES if key not in given]
+    base = context.require_rise_gains(missing[0]) if missing else {}
+    return Rise({**{k: np.array(base[k], float) for k in missing}, **given},
+                cos_min=context.cos_min)
 
 
-register_controller("rise", from_config)
+register_controller("rise", from_settings)

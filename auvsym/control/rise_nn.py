@@ -20,19 +20,24 @@ from typing import Any, NamedTuple
 
 import casadi as ca
 import numpy as np
+from pydantic import BaseModel, ConfigDict
 
+from auvsym.config.schema import GainsConfig, NetworkConfig
 from auvsym.control import network as nn
 from auvsym.control.base import (
     LAW_INPUTS,
     STEP_OUTPUTS,
     Controller,
+    ControllerContext,
     check_dt,
     register_controller,
 )
+from auvsym.control.baselines import validated_settings
 from auvsym.layout import Layout, per_axis
 from auvsym.model import kinematics as kin
 
-__all__ = ["GAIN_NAMES", "GAINS", "GainSymbols", "RiseNN", "gain_vector", "from_config"]
+__all__ = ["GAIN_NAMES", "GAINS", "GainSymbols", "RiseNN", "gain_vector", "RiseNNSettings",
+           "from_settings"]
 
 #: Order of the RISE gains in the gain parameter vector (each a 6-vector).
 GAIN_NAMES = ("k1", "ks", "alpha", "beta")
@@ -301,14 +306,24 @@ class RiseNN(Controller):
         )
 
 
-def from_config(config) -> RiseNN:
-    """The paper's controller from a config's ``network`` and ``gains`` sections."""
-    net = config.network
+class RiseNNSettings(BaseModel):
+    """``controller.settings`` of ``rise_nn``: its gains and network (validated as the
+    config's ``gains`` and ``network``)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    gains: GainsConfig
+    network: NetworkConfig
+
+
+def from_settings(settings, context: ControllerContext) -> RiseNN:
+    """The paper's controller from its ``gains`` and ``network`` settings."""
+    s = validated_settings(RiseNNSettings, settings)
+    net = s.network
     n2 = net.hidden
     return RiseNN(n2, net.gamma_matrix("Gamma1"), net.gamma_matrix("Gamma2"), net.W_B, net.V_B,
                   W_hat0=net.W_hat0.build((n2 + 1, nn.OUTPUT_SIZE), "network.W_hat0"),
                   V_hat0=net.V_hat0.build((nn.INPUT_SIZE, n2), "network.V_hat0"),
-                  gains=config.gains.as_arrays(), cos_min=config.region.cos_min)
+                  gains=s.gains.as_arrays(), cos_min=context.cos_min)
 
 
-register_controller("rise_nn", from_config)
+register_controller("rise_nn", from_settings)

@@ -27,17 +27,18 @@ Config::
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import casadi as ca
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from auvsym.control.base import Controller, register_controller
+from auvsym.control.base import Controller, ControllerContext, register_controller
 from auvsym.control.baselines import linear_part, validated_settings, vector6
-from auvsym.control.computed_torque import nominal_vehicle
 from auvsym.layout import Layout, per_axis
 from auvsym.model import kinematics as kin
 
-__all__ = ["SlidingMode", "SlidingModeSettings", "DEFAULT_PHI", "default_gains", "from_config"]
+__all__ = ["SlidingMode", "SlidingModeSettings", "DEFAULT_PHI", "default_gains", "from_settings"]
 
 Gain = float | list[float]
 
@@ -45,7 +46,7 @@ Gain = float | list[float]
 DEFAULT_PHI = 0.05
 
 
-def default_gains(gains: dict) -> dict[str, np.ndarray]:
+def default_gains(gains: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
     """lambda = k1, phi = :data:`DEFAULT_PHI`, k = (k_s + 1) phi (module docstring)."""
     lp = linear_part(gains)
     phi = np.full(6, DEFAULT_PHI)
@@ -112,17 +113,20 @@ class SlidingMode(Controller):
                 "model": self.vehicle.name}
 
 
-def from_config(config, vehicle=None) -> SlidingMode:
-    """``smc`` on the config's vehicle (or ``vehicle``) with default or set gains."""
-    s = validated_settings(SlidingModeSettings, config)
-    vehicle = nominal_vehicle(config) if vehicle is None else vehicle
-    g = default_gains(config.gains.as_arrays())
-    for key, value in (("lambda", s.lambda_), ("k", s.k), ("phi", s.phi)):
-        if value is not None:
-            g[key] = vector6(value, key)
-    if s.phi is not None and s.k is None:  # the rule K = (k_s + 1) phi follows a set phi
-        g["k"] = linear_part(config.gains.as_arrays()).kd * g["phi"]
+def from_settings(settings, context: ControllerContext, vehicle=None) -> SlidingMode:
+    """``smc`` on the config's nominal vehicle (or ``vehicle``) with default or set gains."""
+    s = validated_settings(SlidingModeSettings, settings)
+    vehicle = context.nominal_vehicle() if vehicle is None else vehicle
+    given = {key: vector6(value, key)
+             for key, value in (("lambda", s.lambda_), ("k", s.k), ("phi", s.phi))
+             if value is not None}
+    missing = [key for key in ("lambda", "k") if key not in given]
+    rise = context.require_rise_gains(missing[0]) if missing else None
+    g = default_gains(rise) if rise is not None else {"phi": np.full(6, DEFAULT_PHI)}
+    g.update(given)
+    if rise is not None and s.phi is not None and s.k is None:
+        g["k"] = linear_part(rise).kd * g["phi"]  # the rule K = (k_s + 1) phi follows a set phi
     return SlidingMode(vehicle, g["lambda"], g["k"], g["phi"])
 
 
-register_controller("smc", from_config)
+register_controller("smc", from_settings)

@@ -11,15 +11,19 @@ trajectories:
   eta_d: [0.1*(1 - cos(t/4))**2, '0', '0', '0', '0', '0']
   horizon: 20.0
 disturbance: {model: none}
-gains: {k1: 0.25, ks: 30.763123399124897, alpha: 1.5718713510869504, beta: 0.09939778584697846}
-network:
-  hidden: 2
-  Gamma1: 0.03162277660168379
-  Gamma2: 0.0001
-  W_B: 1.2114532132846269e-05
-  V_B: 1.01e-12
-  W_hat0: {kind: zeros}
-  V_hat0: {kind: zeros}
+controller:
+  type: rise_nn
+  settings:
+    gains: {k1: 0.25, ks: 30.763123399124897, alpha: 1.5718713510869504, beta: 0.09939778584697846}
+    network:
+      hidden: 2
+      Gamma1: 0.03162277660168379
+      Gamma2: 0.0001
+      W_B: 1.2114532132846269e-05
+      V_B: 1.01e-12
+      W_hat0: {kind: zeros}
+      V_hat0: {kind: zeros}
+
 initial_state:
   eta: [0.02, 0.01, 0, 0, 0, 0.02]
   nu: [0, 0, 0, 0, 0, 0]
