@@ -26,22 +26,19 @@ Config::
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
-from auvsym.control.base import (
-    LAW_INPUTS,
-    STEP_OUTPUTS,
-    Controller,
-    ControllerContext,
-    check_dt,
-    register_controller,
-)
+from auvsym.control.base import LAW_INPUTS, STEP_OUTPUTS, Controller, check_dt, register_controller
 from auvsym.control.baselines import linear_part, validated_settings, vector6
 from auvsym.layout import Layout, per_axis
 from auvsym.model import kinematics as kin
+
+if TYPE_CHECKING:
+    from auvsym.control.base import ControllerContext
 
 __all__ = ["PID", "PIDSettings", "WINDUP_ERROR", "default_gains", "from_settings"]
 
