@@ -120,7 +120,7 @@ def test_a_bad_number_option_names_the_option(no_work):
 
 
 @pytest.mark.parametrize("command", [None, "info", "check-gains", "design", "simulate", "roa",
-                                     "sweep", "compare", "codegen"])
+                                     "sweep", "compare", "codegen", "schema"])
 def test_every_help_lists_its_exit_codes(command):
     code, out, _ = run_main(*([command] if command else []), "--help")
     assert code == 0

@@ -60,6 +60,7 @@ COMMAND_EXIT_CODES: dict[str | None, tuple[int, ...]] = {
     "roa": (0, 2, 3, 4, 5, 6, 70, 130),
     "sweep": (0, 2, 3, 4, 70, 130),
     "compare": (0, 2, 3, 4, 70, 130),
+    "schema": (0, 2, 70, 130),
 }
 
 

@@ -141,11 +141,11 @@ def _parser() -> argparse.ArgumentParser:
 
 def _extra_commands():
     """Subcommands that live in their own modules (check-gains, design, simulate, roa, sweep,
-    compare, codegen)."""
+    compare, codegen, schema)."""
     regs = []
     for modname in ("auvsym.cli.check", "auvsym.cli.design", "auvsym.cli.simulate",
                     "auvsym.cli.roa", "auvsym.cli.sweep", "auvsym.cli.compare",
-                    "auvsym.cli.codegen"):
+                    "auvsym.cli.codegen", "auvsym.cli.schema"):
         try:
             mod = importlib.import_module(modname)
         except ModuleNotFoundError as exc:

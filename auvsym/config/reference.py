@@ -32,6 +32,7 @@ SECTIONS: tuple[tuple[str, str, type[BaseModel]], ...] = (
     ("disturbance.noise (and each of disturbance.channels)", "disturbance.noise",
      schema.NoiseConfig),
     ("controller", "controller", schema.ControllerConfig),
+    ("controller.settings (rise_nn)", "controller.settings", schema.RiseNNSettings),
     ("controller.settings.gains (rise_nn)", "controller.settings.gains", schema.GainsConfig),
     ("controller.settings.network (rise_nn)", "controller.settings.network",
      schema.NetworkConfig),
@@ -94,12 +95,49 @@ def _rows(model: type[BaseModel], skip: frozenset[str] = frozenset()) -> list[st
     return out
 
 
+def _nested(annotation: Any) -> list[type[BaseModel]]:
+    """The models an annotation holds (directly, in a list, a mapping or a union)."""
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return [annotation]
+    return [m for a in get_args(annotation) for m in _nested(a)]
+
+
+def vehicle_models() -> list[tuple[str, type[BaseModel]]]:
+    """(heading, model) of every vehicle-file form and the models inside it, depth first."""
+    from auvsym.model.vehicles.registry import form_names, vehicle_form
+
+    out: list[tuple[str, type[BaseModel]]] = []
+    seen: set[type[BaseModel]] = set()
+
+    def walk(heading: str, model: type[BaseModel]) -> None:
+        if model in seen:
+            return
+        seen.add(model)
+        out.append((heading, model))
+        for name, field in model.model_fields.items():
+            for inner in _nested(field.annotation):
+                walk(f"{heading}: {field.alias or name}", inner)
+
+    for form in form_names():
+        walk(f"vehicle file, model_form: {form}", vehicle_form(form).schema)
+    return out
+
+
+def _table(heading: str, model: type[BaseModel], skip: frozenset[str] = frozenset()) -> list[str]:
+    doc = " ".join((model.__doc__ or "").split())
+    return [f"### {heading}", "", *([doc, ""] if doc else []), *_rows(model, skip), ""]
+
+
 def tables() -> str:
     """The generated block of docs/config.md (without the marker lines)."""
     parts = ["### Top level", "", *_rows(schema.Config, _TOP_LEVEL_SKIP), ""]
     for heading, _path, model in SECTIONS:
-        doc = " ".join((model.__doc__ or "").split())
-        parts += [f"### {heading}", "", doc, "", *_rows(model), ""]
+        parts += _table(heading, model)
+    parts += ["## Vehicle files", "",
+              "A vehicle file's `model_form` picks its keys (`auvsym schema --vehicle` prints "
+              "the JSON Schema of each form; docs/vehicles.md gives the formulas).", ""]
+    for heading, model in vehicle_models():
+        parts += _table(heading, model)
     return "\n".join(parts).rstrip() + "\n"
 
 

@@ -44,6 +44,7 @@ __all__ = [
     "EstimationConfig",
     "SimulationConfig",
     "ControllerConfig",
+    "RiseNNSettings",
     "ConfigDeprecation",
     "RISE_SECTIONS",
     "rise_section",
@@ -362,6 +363,13 @@ class SimulationConfig(_Model):
                                 "|e1_i| allowed over the final window [m, rad]")
     final_window: float = Field(0.1, gt=0, le=1, description="theorem check e1 -> 0: the "
                                 "last fraction of the horizon examined")
+
+
+class RiseNNSettings(_Model):
+    """controller.settings of rise_nn: its gains and its network (both required)."""
+
+    gains: GainsConfig = Field(..., description="the RISE gains (below)")
+    network: NetworkConfig = Field(..., description="the NN feedforward (below)")
 
 
 class ControllerConfig(_Model):

@@ -20,9 +20,8 @@ from typing import Any, NamedTuple
 
 import casadi as ca
 import numpy as np
-from pydantic import BaseModel, ConfigDict
 
-from auvsym.config.schema import GainsConfig, NetworkConfig
+from auvsym.config.schema import RiseNNSettings
 from auvsym.control import network as nn
 from auvsym.control.base import (
     LAW_INPUTS,
@@ -304,15 +303,6 @@ class RiseNN(Controller):
             ca.vec(self.V_hat_dot(W, V, jet, e2, project)),
             self.v_dot(e2, gains),
         )
-
-
-class RiseNNSettings(BaseModel):
-    """``controller.settings`` of ``rise_nn``: its gains and network (validated as the
-    config's ``gains`` and ``network``)."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
-    gains: GainsConfig
-    network: NetworkConfig
 
 
 def from_settings(settings, context: ControllerContext) -> RiseNN:
