@@ -71,7 +71,11 @@ def _mutations():
         ("disturbance", m(["disturbance", "model"], "gale"), "disturbance.model"),
         ("gains", m(RISE + ["gains", "k1"], [1, 1, -0.5, 3, 3, 5]),
          "controller.settings.gains.k1"),
-        ("gains", m(RISE + ["gains", "alpah"], 0.1), "did you mean `alpha`"),
+        ("gains", m(RISE + ["gains", "alpah"], 0.1),
+         "controller.settings.gains: unknown key `alpah`; did you mean `alpha`"),
+        ("controller", m(RISE + ["gainz"], {"k1": 1}),
+         "controller.settings: unknown key `gainz` of rise_nn; did you mean "
+         "`controller.settings.gains`"),
         ("network", m(RISE + ["network", "Gamma2"], [[1.0] * 6] * 6),
          "controller.settings.network.Gamma2"),
         ("network", m(RISE + ["network", "V_B"], 1.0), "controller.settings.network.V_hat0"),

@@ -28,7 +28,7 @@ from pydantic import (
     model_validator,
 )
 
-from auvsym.config.errors import format_validation_error
+from auvsym.config.errors import format_validation_error, suggest
 from auvsym.errors import ConfigError
 from auvsym.layout import NN_INPUT_SIZE, per_axis
 
@@ -417,6 +417,10 @@ class Config(_Model):
     @model_validator(mode="after")
     def _cross_checks(self):
         if self.controller.type == "rise_nn":
+            for key in self.controller.settings:  # gains and network were moved out
+                raise ConfigError(f"controller.settings: unknown key `{key}` of rise_nn"
+                                  f"{suggest(key, RISE_SECTIONS)} (valid keys: "
+                                  f"{', '.join(RISE_SECTIONS)})")
             for key in RISE_SECTIONS:
                 if getattr(self, key) is None:
                     raise ConfigError(f"controller.settings.{key}: missing; the rise_nn "
@@ -502,7 +506,10 @@ def _place_rise_sections(data: dict, source: str) -> tuple[dict, dict[str, str]]
 def _respelled(message: str, spelled: dict[str, str]) -> str:
     """``message`` with each moved section named where the config wrote it."""
     for key, where in spelled.items():
-        message = re.sub(rf"(?<![\w.`]){key}\.(?=[A-Za-z_])", f"{where}.", message)
+        # the key as a location: at the start of an error (after "source: " or "; ") or
+        # before a sub-key, never inside prose
+        message = re.sub(rf"(?:(?<=: )|(?<=; )|(?<=\s)|(?<=^)){key}(?=\.[A-Za-z_]|: |\[)",
+                         where, message)
         message = message.replace(f"`{key}`", f"`{where}`")
     return message
 
