@@ -17,7 +17,7 @@ import casadi as ca
 import numpy as np
 
 from auvsym.errors import ModelError
-from auvsym.verify.interval import IntervalFunction, _up
+from auvsym.verify.interval import IntervalFunction, round_up
 
 __all__ = ["BBResult", "Enclosure", "enclose", "maximize_norm", "norm_upper"]
 
@@ -40,10 +40,10 @@ def norm_upper(lo, hi):
     lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
     m = max(lo.shape[0] if lo.ndim else 1, 1)
     with np.errstate(over="ignore", invalid="ignore"):
-        s = np.sum(_up(np.maximum(lo * lo, hi * hi)), axis=0)
+        s = np.sum(round_up(np.maximum(lo * lo, hi * hi)), axis=0)
         # a sum of m nonnegative terms has relative rounding error below m * eps
-        s = _up(s * (1.0 + 2.0 * m * np.finfo(float).eps))
-        r = _up(np.sqrt(s))
+        s = round_up(s * (1.0 + 2.0 * m * np.finfo(float).eps))
+        r = round_up(np.sqrt(s))
     return float(r) if np.ndim(r) == 0 else r
 
 

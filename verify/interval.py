@@ -43,7 +43,11 @@ from scipy import special as _special
 
 from auvsym.errors import ModelError
 
-__all__ = ["IntervalFunction", "LIBRARY_FUNCTIONS", "LIBRARY_ASSUMPTION"]
+__all__ = ["IntervalFunction", "LIBRARY_FUNCTIONS", "LIBRARY_ASSUMPTION", "round_down", "round_up",
+           "interval_add", "interval_mul", "interval_inv", "interval_twice", "interval_abs",
+           "interval_sq", "interval_sqrt", "interval_tan", "interval_sin_cos", "excludes_zero",
+           "as_sx_function", "UNARY_RULES", "BINARY_RULES", "POST_RULES", "FLAG_UNARY",
+           "FLAG_BINARY"]
 
 _INF = np.inf
 #: The relative widening of library-function endpoints: 16 ulp (see the module docstring).
@@ -620,3 +624,15 @@ class IntervalFunction:
                 else:
                     out_l[a][b], out_h[a][b], out_f[a][b] = wl[o], wh[o], wf[o]
         return (out_l, out_h, out_f) if nan_flags else (out_l, out_h)
+
+
+# ------------------------------------------------------ the primitives, for other enclosures
+# The outward-rounded interval primitives and rule tables that the package's other enclosures
+# build on (verify/taylor.py: ball Taylor models; verify/branch_and_bound.py), published here so
+# that every enclosure shares one implementation of the rounding.
+round_down, round_up = _dn, _up
+interval_add, interval_mul, interval_inv, interval_twice = _add, _mul, _inv, _twice
+interval_abs, interval_sq, interval_sqrt, interval_tan = _abs, _sq, _sqrt, _tan
+interval_sin_cos, excludes_zero, as_sx_function = _sin_cos, _excl0, _as_sx_function
+UNARY_RULES, BINARY_RULES, POST_RULES = _UNARY, _BINARY, _POST
+FLAG_UNARY, FLAG_BINARY = _FLAG1, _FLAG2

@@ -57,6 +57,26 @@ from auvsym.verify import interval as iv
 __all__ = ["rewrite_sign_products", "BallTaylor", "TaylorEnclosure", "ratio_bounds",
            "SecondOrderTaylor", "SecondOrderEnclosure", "second_order_ratio_bounds"]
 
+# the interval primitives (verify/interval.py), by short names
+iv_BINARY = iv.BINARY_RULES
+iv_FLAG1 = iv.FLAG_UNARY
+iv_FLAG2 = iv.FLAG_BINARY
+iv_POST = iv.POST_RULES
+iv_UNARY = iv.UNARY_RULES
+iv_abs = iv.interval_abs
+iv_add = iv.interval_add
+iv_as_sx_function = iv.as_sx_function
+iv_dn = iv.round_down
+iv_excl0 = iv.excludes_zero
+iv_inv = iv.interval_inv
+iv_mul = iv.interval_mul
+iv_sin_cos = iv.interval_sin_cos
+iv_sq = iv.interval_sq
+iv_sqrt = iv.interval_sqrt
+iv_tan = iv.interval_tan
+iv_twice = iv.interval_twice
+iv_up = iv.round_up
+
 _INF = np.inf
 #: Relative slack for a float expression of nonnegative terms (sums, products, one sqrt) of
 #: at most a few dozen operations, each with a relative error of at most eps / 2.
@@ -67,6 +87,17 @@ _ABS = 1e-300
 def _grow(x):
     """A float expression of nonnegative terms, rounded up (see :data:`_REL`)."""
     return np.asarray(x) * (1.0 + _REL) + _ABS
+
+
+def _signed_sum(xa, ya, x, y, sign):
+    """The interval coefficient of x + sign y from x's ``xa`` and y's ``ya`` (lo, hi), where a
+    plain interval (:class:`_P`, no z-dependence) contributes nothing: exact copies then,
+    outward-rounded sums otherwise."""
+    if isinstance(y, _P):
+        return xa
+    if isinstance(x, _P):
+        return ya if sign > 0 else (-ya[1], -ya[0])
+    return iv_add(*xa, *ya, sign)
 
 
 def _mag(lo, hi):
@@ -98,7 +129,7 @@ def rewrite_sign_products(F: ca.Function) -> ca.Function:
     rebuilt as
     +-w1 * ... * wk * |u|. The same real function everywhere (sign(u) u = |u|, sign(-u) =
     -sign(u)); the other nodes are rebuilt unchanged (CasADi may fold trivial operations)."""
-    F = iv._as_sx_function(F)
+    F = iv_as_sx_function(F)
     ins = [ca.SX.sym(f"x{i}", F.sparsity_in(i)) for i in range(F.n_in())]
     outs: list[dict[int, ca.SX]] = [{} for _ in range(F.n_out())]
     w: dict[int, ca.SX] = {}
@@ -171,7 +202,7 @@ def rewrite_sign_products(F: ca.Function) -> ca.Function:
     return ca.Function(F.name() + "_signs", ins, out_sx)
 
 
-_BINARY_OPS = frozenset(iv._BINARY) | {ca.OP_CONSTPOW, ca.OP_POW}
+_BINARY_OPS = frozenset(iv_BINARY) | {ca.OP_CONSTPOW, ca.OP_POW}
 
 
 def _is_binary(op) -> bool:
@@ -222,13 +253,13 @@ def _taylor_range(clo, chi, nrm, Q, s, rlo, rhi):
     """X: the model's range over the ball (c +- (||a|| s + Q s^2)) intersected with the
     interval range."""
     r = _grow(nrm * s + Q * s * s)
-    lo, hi = iv._dn(clo - r), iv._up(chi + r)
+    lo, hi = iv_dn(clo - r), iv_up(chi + r)
     return np.maximum(lo, rlo), np.minimum(hi, rhi)
 
 
 def _inv_mag(lo, hi):
     """sup |1 / x| over [lo, hi] (inf where it holds 0)."""
-    il, ih = iv._inv(lo, hi)
+    il, ih = iv_inv(lo, hi)
     return _mag(il, ih)
 
 
@@ -237,36 +268,36 @@ def _smooth(op, clo, chi, Xlo, Xhi):
     op, or None when op has no rule here."""
     with np.errstate(all="ignore"):
         if op == ca.OP_SIN:
-            fp = iv._sin_cos(np.cos, 0.0, clo, chi)
-            return fp, _mag(*iv._sin_cos(np.sin, 0.5 * np.pi, Xlo, Xhi)), np.isfinite(Xlo)
+            fp = iv_sin_cos(np.cos, 0.0, clo, chi)
+            return fp, _mag(*iv_sin_cos(np.sin, 0.5 * np.pi, Xlo, Xhi)), np.isfinite(Xlo)
         if op == ca.OP_COS:
-            sl, sh = iv._sin_cos(np.sin, 0.5 * np.pi, clo, chi)
-            return (-sh, -sl), _mag(*iv._sin_cos(np.cos, 0.0, Xlo, Xhi)), np.isfinite(Xlo)
+            sl, sh = iv_sin_cos(np.sin, 0.5 * np.pi, clo, chi)
+            return (-sh, -sl), _mag(*iv_sin_cos(np.cos, 0.0, Xlo, Xhi)), np.isfinite(Xlo)
         if op == ca.OP_EXP:
-            ex = iv._UNARY[ca.OP_EXP]
+            ex = iv_UNARY[ca.OP_EXP]
             return ex(clo, chi), ex(Xlo, Xhi)[1], np.isfinite(Xhi)
         if op == ca.OP_SQ:
-            return iv._twice(clo, chi), np.full_like(clo, 2.0), np.isfinite(Xlo)
+            return iv_twice(clo, chi), np.full_like(clo, 2.0), np.isfinite(Xlo)
         if op == ca.OP_INV:
-            il, ih = iv._inv(clo, chi)
-            sl, sh = iv._sq(il, ih)
+            il, ih = iv_inv(clo, chi)
+            sl, sh = iv_sq(il, ih)
             m = _inv_mag(Xlo, Xhi)
-            return (-sh, -sl), _grow(2.0 * m * m * m), iv._excl0(Xlo, Xhi)
+            return (-sh, -sl), _grow(2.0 * m * m * m), iv_excl0(Xlo, Xhi)
         if op == ca.OP_SQRT:
             ok = Xlo > 0
-            rl, rh = iv._sqrt(np.maximum(clo, 0.0), chi)
-            il, ih = iv._inv(rl, rh)
-            m = _inv_mag(*iv._sqrt(np.where(ok, Xlo, 1.0), np.where(ok, Xlo, 1.0)))
-            return (iv._dn(0.5 * il), iv._up(0.5 * ih)), _grow(0.25 * m * m * m), ok
+            rl, rh = iv_sqrt(np.maximum(clo, 0.0), chi)
+            il, ih = iv_inv(rl, rh)
+            m = _inv_mag(*iv_sqrt(np.where(ok, Xlo, 1.0), np.where(ok, Xlo, 1.0)))
+            return (iv_dn(0.5 * il), iv_up(0.5 * ih)), _grow(0.25 * m * m * m), ok
         if op == ca.OP_LOG:
             ok = Xlo > 0
             m = _inv_mag(np.where(ok, Xlo, 1.0), np.where(ok, Xhi, 1.0))
-            return iv._inv(clo, chi), _grow(m * m), ok
+            return iv_inv(clo, chi), _grow(m * m), ok
         if op == ca.OP_TAN:
-            tl, th = iv._tan(clo, chi)
-            sl, sh = iv._sq(tl, th)
-            fp = (iv._dn(1.0 + sl), iv._up(1.0 + sh))
-            m = _mag(*iv._tan(Xlo, Xhi))
+            tl, th = iv_tan(clo, chi)
+            sl, sh = iv_sq(tl, th)
+            fp = (iv_dn(1.0 + sl), iv_up(1.0 + sh))
+            m = _mag(*iv_tan(Xlo, Xhi))
             return fp, _grow(2.0 * m * (1.0 + m * m)), np.isfinite(m)
     return None
 
@@ -276,8 +307,11 @@ class BallTaylor:
     (a slice) are the ball's coordinates; see the module docstring. Sign products are
     rewritten first (:func:`rewrite_sign_products`)."""
 
+    #: the node type of a model that depends on z (a plain interval is :class:`_P`)
+    _NODE: type = _T
+
     def __init__(self, F: ca.Function, z: slice):
-        F = rewrite_sign_products(iv._as_sx_function(F))
+        F = rewrite_sign_products(iv_as_sx_function(F))
         if F.n_in() != 1 or F.n_out() != 1:
             raise ValueError("taylor: expected a Function of one input and one output")
         self.function = F
@@ -294,14 +328,14 @@ class BallTaylor:
 
     # -- operations
     def _plain_unary(self, op, x: _P) -> _P:
-        lo, hi = iv._UNARY[op](x.lo, x.hi)
-        post = iv._POST.get(op, iv._FLAG1)
+        lo, hi = iv_UNARY[op](x.lo, x.hi)
+        post = iv_POST.get(op, iv_FLAG1)
         lo, hi, f = post(lo, hi, x.lo, x.hi, x.bad)
         return _P(lo, hi, f | x.bad)
 
     def _plain_binary(self, op, x: _P, y: _P) -> _P:
-        lo, hi = iv._BINARY[op](x.lo, x.hi, y.lo, y.hi)
-        post = iv._POST.get(op, iv._FLAG2)
+        lo, hi = iv_BINARY[op](x.lo, x.hi, y.lo, y.hi)
+        post = iv_POST.get(op, iv_FLAG2)
         lo, hi, f = post(lo, hi, x.lo, x.hi, x.bad, y.lo, y.hi, y.bad)
         return _P(lo, hi, f | x.bad | y.bad)
 
@@ -313,19 +347,20 @@ class BallTaylor:
     def _refused(self, K) -> _P:
         return _P(np.full(K, -_INF), np.full(K, _INF), np.ones(K, bool))
 
+    def _sum_parts(self, x, y, sign):
+        """x + sign y of two models (at least one not plain): both lifted to this class's node
+        type, the constant, linear and range parts of the sum."""
+        xt = x if isinstance(x, self._NODE) else self._lift(x)
+        yt = y if isinstance(y, self._NODE) else self._lift(y)
+        c = iv_add(xt.clo, xt.chi, yt.clo, yt.chi, sign)
+        a = _signed_sum((xt.alo, xt.ahi), (yt.alo, yt.ahi), x, y, sign)
+        r = iv_add(xt.rlo, xt.rhi, yt.rlo, yt.rhi, sign)
+        return xt, yt, c, a, r
+
     def _add(self, x, y, sign, s):
         if isinstance(x, _P) and isinstance(y, _P):
             return self._plain_binary(ca.OP_ADD if sign > 0 else ca.OP_SUB, x, y)
-        xt = x if isinstance(x, _T) else self._lift(x)
-        yt = y if isinstance(y, _T) else self._lift(y)
-        c = iv._add(xt.clo, xt.chi, yt.clo, yt.chi, sign)
-        if isinstance(y, _P):
-            a = (xt.alo, xt.ahi)
-        elif isinstance(x, _P):
-            a = (yt.alo, yt.ahi) if sign > 0 else (-yt.ahi, -yt.alo)
-        else:
-            a = iv._add(xt.alo, xt.ahi, yt.alo, yt.ahi, sign)
-        r = iv._add(xt.rlo, xt.rhi, yt.rlo, yt.rhi, sign)
+        xt, yt, c, a, r = self._sum_parts(x, y, sign)
         return _T(*c, *a, _grow(xt.Q + yt.Q), *r, xt.bad | yt.bad)
 
     def _mul(self, x, y, s):
@@ -334,18 +369,18 @@ class BallTaylor:
         if isinstance(x, _P):
             x, y = y, x
         if isinstance(y, _P):  # x a model, y plain
-            c = iv._mul(x.clo, x.chi, y.lo, y.hi)
-            a = iv._mul(x.alo, x.ahi, y.lo[None], y.hi[None])
-            r = iv._mul(x.rlo, x.rhi, y.lo, y.hi)
+            c = iv_mul(x.clo, x.chi, y.lo, y.hi)
+            a = iv_mul(x.alo, x.ahi, y.lo[None], y.hi[None])
+            r = iv_mul(x.rlo, x.rhi, y.lo, y.hi)
             return _T(*c, *a, _grow(x.Q * _mag(y.lo, y.hi)), *r, x.bad | y.bad)
-        c = iv._mul(x.clo, x.chi, y.clo, y.chi)
-        a = iv._add(*iv._mul(x.alo, x.ahi, y.clo[None], y.chi[None]),
-                    *iv._mul(y.alo, y.ahi, x.clo[None], x.chi[None]))
+        c = iv_mul(x.clo, x.chi, y.clo, y.chi)
+        a = iv_add(*iv_mul(x.alo, x.ahi, y.clo[None], y.chi[None]),
+                    *iv_mul(y.alo, y.ahi, x.clo[None], x.chi[None]))
         nx, ny = _norm_mag(x.alo, x.ahi), _norm_mag(y.alo, y.ahi)
         cx, cy = _mag(x.clo, x.chi), _mag(y.clo, y.chi)
         Q = _grow(nx * ny + s * (nx * y.Q + x.Q * ny) + cx * y.Q + cy * x.Q
                   + s * s * x.Q * y.Q)
-        r = iv._mul(x.rlo, x.rhi, y.rlo, y.rhi)
+        r = iv_mul(x.rlo, x.rhi, y.rlo, y.rhi)
         return _T(*c, *a, Q, *r, x.bad | y.bad)
 
     def _unary(self, op, x, s):
@@ -354,8 +389,8 @@ class BallTaylor:
         if op == ca.OP_NEG:
             return _T(-x.chi, -x.clo, -x.ahi, -x.alo, x.Q, -x.rhi, -x.rlo, x.bad)
         if op == ca.OP_TWICE:
-            return _T(*iv._twice(x.clo, x.chi), *iv._twice(x.alo, x.ahi), _grow(2.0 * x.Q),
-                      *iv._twice(x.rlo, x.rhi), x.bad)
+            return _T(*iv_twice(x.clo, x.chi), *iv_twice(x.alo, x.ahi), _grow(2.0 * x.Q),
+                      *iv_twice(x.rlo, x.rhi), x.bad)
         nrm = _norm_mag(x.alo, x.ahi)
         Xlo, Xhi = _taylor_range(x.clo, x.chi, nrm, x.Q, s, x.rlo, x.rhi)
         # c(w) = x(0, w) lies in X too (0 is in the ball)
@@ -365,19 +400,19 @@ class BallTaylor:
             m = _mag(x.alo, x.ahi)
             alo = np.where(pos, x.alo, np.where(neg, -x.ahi, -m))
             ahi = np.where(pos, x.ahi, np.where(neg, -x.alo, m))
-            return _T(*iv._abs(clo, chi), alo, ahi, x.Q, *iv._abs(Xlo, Xhi), x.bad)
+            return _T(*iv_abs(clo, chi), alo, ahi, x.Q, *iv_abs(Xlo, Xhi), x.bad)
         if op in _PIECEWISE_CONSTANT:
-            lo, hi = iv._UNARY[op](Xlo, Xhi)
+            lo, hi = iv_UNARY[op](Xlo, Xhi)
             return _P(lo, hi, x.bad | (lo != hi) | ~np.isfinite(lo))
         sm = _smooth(op, clo, chi, Xlo, Xhi)
         if sm is None:
             return self._refused(x.Q.shape[0])
         (fl, fh), M2, dom = sm
-        a = iv._mul(x.alo, x.ahi, fl[None], fh[None])
+        a = iv_mul(x.alo, x.ahi, fl[None], fh[None])
         t = nrm + x.Q * s
         Q = _grow(_mag(fl, fh) * x.Q + 0.5 * M2 * t * t)
-        c = iv._UNARY[op](clo, chi)
-        r = iv._UNARY[op](Xlo, Xhi)
+        c = iv_UNARY[op](clo, chi)
+        r = iv_UNARY[op](Xlo, Xhi)
         bad = x.bad | ~dom | ~np.isfinite(Q) | ~np.isfinite(c[0]) | ~np.isfinite(c[1])
         return _T(*c, *a, Q, *r, bad)
 
@@ -439,9 +474,9 @@ class BallTaylor:
                            np.full(K, not np.isfinite(const)))
                 elif op == ca.OP_ASSIGN:
                     v = work[i_[0]]
-                elif op in iv._UNARY and not _is_binary(op):
+                elif op in iv_UNARY and not _is_binary(op):
                     v = self._unary(op, work[i_[0]], s)
-                elif op in iv._BINARY:
+                elif op in iv_BINARY:
                     v = self._binary(op, work[i_[0]], work[i_[1]], s)
                 else:
                     v = self._refused(K)
@@ -537,8 +572,8 @@ def _frob_mag(Blo, Bhi):
 def _smooth2(op, clo, chi, Xlo, Xhi):
     """(f'([c]), f''([c]) as intervals, sup |f'''(X)|, where X is in the domain) of a smooth
     unary op, or None when op has no rule here."""
-    sin = lambda lo, hi: iv._sin_cos(np.sin, 0.5 * np.pi, lo, hi)  # noqa: E731
-    cos = lambda lo, hi: iv._sin_cos(np.cos, 0.0, lo, hi)  # noqa: E731
+    sin = lambda lo, hi: iv_sin_cos(np.sin, 0.5 * np.pi, lo, hi)  # noqa: E731
+    cos = lambda lo, hi: iv_sin_cos(np.cos, 0.0, lo, hi)  # noqa: E731
     neg = lambda p: (-p[1], -p[0])  # noqa: E731
     with np.errstate(all="ignore"):
         fin = np.isfinite(Xlo) & np.isfinite(Xhi)
@@ -547,37 +582,37 @@ def _smooth2(op, clo, chi, Xlo, Xhi):
         if op == ca.OP_COS:
             return neg(sin(clo, chi)), neg(cos(clo, chi)), _mag(*sin(Xlo, Xhi)), fin
         if op == ca.OP_EXP:
-            ex = iv._UNARY[ca.OP_EXP](clo, chi)
-            return ex, ex, iv._UNARY[ca.OP_EXP](Xlo, Xhi)[1], fin
+            ex = iv_UNARY[ca.OP_EXP](clo, chi)
+            return ex, ex, iv_UNARY[ca.OP_EXP](Xlo, Xhi)[1], fin
         if op == ca.OP_SQ:
             two = np.full_like(clo, 2.0)
-            return iv._twice(clo, chi), (two, two), np.zeros_like(clo), fin
+            return iv_twice(clo, chi), (two, two), np.zeros_like(clo), fin
         if op == ca.OP_INV:
-            il, ih = iv._inv(clo, chi)
-            sl, sh = iv._sq(il, ih)
-            cl, ch = iv._mul(sl, sh, il, ih)
+            il, ih = iv_inv(clo, chi)
+            sl, sh = iv_sq(il, ih)
+            cl, ch = iv_mul(sl, sh, il, ih)
             m = _inv_mag(Xlo, Xhi)
-            return (-sh, -sl), iv._twice(cl, ch), _grow(6.0 * m ** 4), iv._excl0(Xlo, Xhi)
+            return (-sh, -sl), iv_twice(cl, ch), _grow(6.0 * m ** 4), iv_excl0(Xlo, Xhi)
         if op == ca.OP_SQRT:
             ok = Xlo > 0
-            rl, rh = iv._sqrt(np.maximum(clo, 0.0), chi)
-            il, ih = iv._inv(rl, rh)  # c^(-1/2)
-            cl, ch = iv._mul(*iv._sq(il, ih), il, ih)  # c^(-3/2)
-            m = _inv_mag(*iv._sqrt(np.where(ok, Xlo, 1.0), np.where(ok, Xlo, 1.0)))
-            return ((iv._dn(0.5 * il), iv._up(0.5 * ih)), (iv._dn(-0.25 * ch), iv._up(-0.25 * cl)),
+            rl, rh = iv_sqrt(np.maximum(clo, 0.0), chi)
+            il, ih = iv_inv(rl, rh)  # c^(-1/2)
+            cl, ch = iv_mul(*iv_sq(il, ih), il, ih)  # c^(-3/2)
+            m = _inv_mag(*iv_sqrt(np.where(ok, Xlo, 1.0), np.where(ok, Xlo, 1.0)))
+            return ((iv_dn(0.5 * il), iv_up(0.5 * ih)), (iv_dn(-0.25 * ch), iv_up(-0.25 * cl)),
                     _grow(0.375 * m ** 5), ok)
         if op == ca.OP_LOG:
             ok = Xlo > 0
-            il, ih = iv._inv(clo, chi)
-            sl, sh = iv._sq(il, ih)
+            il, ih = iv_inv(clo, chi)
+            sl, sh = iv_sq(il, ih)
             m = _inv_mag(np.where(ok, Xlo, 1.0), np.where(ok, Xhi, 1.0))
             return (il, ih), (-sh, -sl), _grow(2.0 * m ** 3), ok
         if op == ca.OP_TAN:
-            tl, th = iv._tan(clo, chi)
-            sl, sh = iv._sq(tl, th)
-            p1 = (iv._dn(1.0 + sl), iv._up(1.0 + sh))
-            p2 = iv._twice(*iv._mul(tl, th, *p1))
-            m = _mag(*iv._tan(Xlo, Xhi))
+            tl, th = iv_tan(clo, chi)
+            sl, sh = iv_sq(tl, th)
+            p1 = (iv_dn(1.0 + sl), iv_up(1.0 + sh))
+            p2 = iv_twice(*iv_mul(tl, th, *p1))
+            m = _mag(*iv_tan(Xlo, Xhi))
             return p1, p2, _grow(2.0 * (1.0 + m * m) * (1.0 + 3.0 * m * m)), np.isfinite(m)
     return None
 
@@ -597,6 +632,8 @@ class SecondOrderTaylor(BallTaylor):
     - fabs: |x| = |c| + sigma d, sigma in [-1, 1] (+-1 where X is one-sided): a' = sigma a,
       B' = sigma B, R' = R;
     - the rest as in :class:`BallTaylor`."""
+
+    _NODE = _S
 
     def _lift(self, x: _P) -> _S:  # type: ignore[override]  # the second-order node type
         K = x.lo.shape[0]
@@ -622,24 +659,14 @@ class SecondOrderTaylor(BallTaylor):
         e2 = self._e2(x, s)
         d1 = _grow(nrm + e2 * s)
         r = _grow(d1 * s)
-        lo, hi = iv._dn(x.clo - r), iv._up(x.chi + r)
+        lo, hi = iv_dn(x.clo - r), iv_up(x.chi + r)
         return np.maximum(lo, x.rlo), np.minimum(hi, x.rhi), nrm, e2, d1
 
     def _add(self, x, y, sign, s):
         if isinstance(x, _P) and isinstance(y, _P):
             return self._plain_binary(ca.OP_ADD if sign > 0 else ca.OP_SUB, x, y)
-        xt = x if isinstance(x, _S) else self._lift(x)
-        yt = y if isinstance(y, _S) else self._lift(y)
-        c = iv._add(xt.clo, xt.chi, yt.clo, yt.chi, sign)
-        if isinstance(y, _P):
-            a, B = (xt.alo, xt.ahi), (xt.Blo, xt.Bhi)
-        elif isinstance(x, _P):
-            a, B = (((yt.alo, yt.ahi), (yt.Blo, yt.Bhi)) if sign > 0 else
-                    ((-yt.ahi, -yt.alo), (-yt.Bhi, -yt.Blo)))
-        else:
-            a = iv._add(xt.alo, xt.ahi, yt.alo, yt.ahi, sign)
-            B = iv._add(xt.Blo, xt.Bhi, yt.Blo, yt.Bhi, sign)
-        r = iv._add(xt.rlo, xt.rhi, yt.rlo, yt.rhi, sign)
+        xt, yt, c, a, r = self._sum_parts(x, y, sign)
+        B = _signed_sum((xt.Blo, xt.Bhi), (yt.Blo, yt.Bhi), x, y, sign)
         return _S(*c, *a, *B, _grow(xt.R + yt.R), *r, xt.bad | yt.bad)
 
     def _mul(self, x, y, s):
@@ -648,22 +675,22 @@ class SecondOrderTaylor(BallTaylor):
         if isinstance(x, _P):
             x, y = y, x
         if isinstance(y, _P):
-            c = iv._mul(x.clo, x.chi, y.lo, y.hi)
-            a = iv._mul(x.alo, x.ahi, y.lo[None], y.hi[None])
-            B = iv._mul(x.Blo, x.Bhi, y.lo[None, None], y.hi[None, None])
-            r = iv._mul(x.rlo, x.rhi, y.lo, y.hi)
+            c = iv_mul(x.clo, x.chi, y.lo, y.hi)
+            a = iv_mul(x.alo, x.ahi, y.lo[None], y.hi[None])
+            B = iv_mul(x.Blo, x.Bhi, y.lo[None, None], y.hi[None, None])
+            r = iv_mul(x.rlo, x.rhi, y.lo, y.hi)
             return _S(*c, *a, *B, _grow(x.R * _mag(y.lo, y.hi)), *r, x.bad | y.bad)
-        c = iv._mul(x.clo, x.chi, y.clo, y.chi)
-        a = iv._add(*iv._mul(x.alo, x.ahi, y.clo[None], y.chi[None]),
-                    *iv._mul(y.alo, y.ahi, x.clo[None], x.chi[None]))
-        B = iv._add(*iv._mul(x.Blo, x.Bhi, y.clo[None, None], y.chi[None, None]),
-                    *iv._mul(y.Blo, y.Bhi, x.clo[None, None], x.chi[None, None]))
-        B = iv._add(*B, *iv._mul(x.alo[:, None], x.ahi[:, None], y.alo[None], y.ahi[None]))
+        c = iv_mul(x.clo, x.chi, y.clo, y.chi)
+        a = iv_add(*iv_mul(x.alo, x.ahi, y.clo[None], y.chi[None]),
+                    *iv_mul(y.alo, y.ahi, x.clo[None], x.chi[None]))
+        B = iv_add(*iv_mul(x.Blo, x.Bhi, y.clo[None, None], y.chi[None, None]),
+                    *iv_mul(y.Blo, y.Bhi, x.clo[None, None], x.chi[None, None]))
+        B = iv_add(*B, *iv_mul(x.alo[:, None], x.ahi[:, None], y.alo[None], y.ahi[None]))
         nx, ny = _norm_mag(x.alo, x.ahi), _norm_mag(y.alo, y.ahi)
         ex, ey = self._e2(x, s), self._e2(y, s)
         cx, cy = _mag(x.clo, x.chi), _mag(y.clo, y.chi)
         R = _grow(cx * y.R + cy * x.R + nx * ey + ex * ny + s * ex * ey)
-        r = iv._mul(x.rlo, x.rhi, y.rlo, y.rhi)
+        r = iv_mul(x.rlo, x.rhi, y.rlo, y.rhi)
         return _S(*c, *a, *B, R, *r, x.bad | y.bad)
 
     def _unary(self, op, x, s):
@@ -673,8 +700,8 @@ class SecondOrderTaylor(BallTaylor):
             return _S(-x.chi, -x.clo, -x.ahi, -x.alo, -x.Bhi, -x.Blo, x.R, -x.rhi, -x.rlo,
                       x.bad)
         if op == ca.OP_TWICE:
-            return _S(*iv._twice(x.clo, x.chi), *iv._twice(x.alo, x.ahi),
-                      *iv._twice(x.Blo, x.Bhi), _grow(2.0 * x.R), *iv._twice(x.rlo, x.rhi),
+            return _S(*iv_twice(x.clo, x.chi), *iv_twice(x.alo, x.ahi),
+                      *iv_twice(x.Blo, x.Bhi), _grow(2.0 * x.R), *iv_twice(x.rlo, x.rhi),
                       x.bad)
         Xlo, Xhi, nrm, e2, d1 = self._range(x, s)
         clo, chi = np.maximum(x.clo, Xlo), np.minimum(x.chi, Xhi)
@@ -686,25 +713,25 @@ class SecondOrderTaylor(BallTaylor):
                 return (np.where(pos, lo, np.where(neg, -hi, -m)),
                         np.where(pos, hi, np.where(neg, -lo, m)))
 
-            return _S(*iv._abs(clo, chi), *sigma(x.alo, x.ahi), *sigma(x.Blo, x.Bhi), x.R,
-                      *iv._abs(Xlo, Xhi), x.bad)
+            return _S(*iv_abs(clo, chi), *sigma(x.alo, x.ahi), *sigma(x.Blo, x.Bhi), x.R,
+                      *iv_abs(Xlo, Xhi), x.bad)
         if op in _PIECEWISE_CONSTANT:
-            lo, hi = iv._UNARY[op](Xlo, Xhi)
+            lo, hi = iv_UNARY[op](Xlo, Xhi)
             return _P(lo, hi, x.bad | (lo != hi) | ~np.isfinite(lo))
         sm = _smooth2(op, clo, chi, Xlo, Xhi)
         if sm is None:
             return self._refused(s.shape[0])
         (f1l, f1h), (f2l, f2h), M3, dom = sm
-        a = iv._mul(x.alo, x.ahi, f1l[None], f1h[None])
-        B = iv._mul(x.Blo, x.Bhi, f1l[None, None], f1h[None, None])
+        a = iv_mul(x.alo, x.ahi, f1l[None], f1h[None])
+        B = iv_mul(x.Blo, x.Bhi, f1l[None, None], f1h[None, None])
         hl, hh = 0.5 * f2l, 0.5 * f2h  # exact (no underflow at these magnitudes: rounded out)
-        hl, hh = iv._dn(hl), iv._up(hh)
-        aa = iv._mul(x.alo[:, None], x.ahi[:, None], x.alo[None], x.ahi[None])
-        B = iv._add(*B, *iv._mul(*aa, hl[None, None], hh[None, None]))
+        hl, hh = iv_dn(hl), iv_up(hh)
+        aa = iv_mul(x.alo[:, None], x.ahi[:, None], x.alo[None], x.ahi[None])
+        B = iv_add(*B, *iv_mul(*aa, hl[None, None], hh[None, None]))
         R = _grow(_mag(f1l, f1h) * x.R + 0.5 * _mag(f2l, f2h) * (2.0 * nrm * e2 + s * e2 * e2)
                   + M3 * d1 * d1 * d1 / 6.0)
-        c = iv._UNARY[op](clo, chi)
-        r = iv._UNARY[op](Xlo, Xhi)
+        c = iv_UNARY[op](clo, chi)
+        r = iv_UNARY[op](Xlo, Xhi)
         bad = x.bad | ~dom | ~np.isfinite(R) | ~np.isfinite(c[0]) | ~np.isfinite(c[1])
         return _S(*c, *a, *B, R, *r, bad)
 

@@ -8,6 +8,7 @@ from typing import Any
 from auvsym.verify.bounds.core import JACOBIAN_STAGE, TRAJECTORY_STAGE, BoundSettings
 from auvsym.verify.bounds.n_d import r_dot_needed
 from auvsym.verify.bounds.trajectory import JacobianSups, TrajectorySups
+from auvsym.verify.interval import LIBRARY_ASSUMPTION
 
 
 # ---------------------------------------------------------------------- assumptions
@@ -49,7 +50,5 @@ def assumptions(problem, shared: dict[str, Any],
                 f"assumed on a non-compact set); the figures that depend on these components "
                 f"are sups over [0, T] only (their t_domain says so)")
     if settings is not None and settings.certify:
-        from auvsym.verify.interval import LIBRARY_ASSUMPTION
-
         out.append(LIBRARY_ASSUMPTION)
     return out

@@ -22,6 +22,7 @@ from auvsym.layout import DOF_NAMES
 from auvsym.verify import branch_and_bound as bb
 from auvsym.verify import lift
 from auvsym.verify.figures import Figure
+from auvsym.verify.interval import IntervalFunction
 from auvsym.verify.sampling import (
     Block,
     Evaluator,
@@ -236,8 +237,6 @@ def _component_bound(G, lo, hi, split, pieces: int = 64):
             edges = np.linspace(lo[d], hi[d], K + 1)
             edges[-1] = hi[d]
             los[d], his[d] = edges[:-1], edges[1:]
-        from auvsym.verify.interval import IntervalFunction
-
         f = IntervalFunction(G)
         olo, ohi = f.evaluate([los], [his])
         mag = np.maximum(np.abs(olo[0]), np.abs(ohi[0]))
