@@ -11,6 +11,7 @@ import casadi as ca
 import numpy as np
 
 from auvsym.control import network as nn
+from auvsym.errors import SingularityError
 from auvsym.model import kinematics as kin
 from auvsym.verify import lift
 from auvsym.verify.bounds.core import (
@@ -159,8 +160,6 @@ def jacobian_sups(ctx: BoundContext) -> JacobianSups:
         Ftd = b.fn("theta_d", [], b.jet[4, 0])
         theta_d = max(theta_d, estimate_figure(ctx, Ftd, b.time_blocks(), 9, multistart=2).value)
         if math.cos(min(theta_hi, math.pi / 2)) < cos_min:
-            from auvsym.errors import SingularityError
-
             raise SingularityError(
                 f"region.R_op: the operating region reaches |theta| = {theta_hi:.4g} rad "
                 f"({math.degrees(theta_hi):.2f} deg) on trajectory `{traj.name}`, within the "
