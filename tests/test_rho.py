@@ -305,9 +305,138 @@ def test_taylor_bound_of_h_on_bluerov_lies_above_fresh_random_ratios(monkeypatch
             assert ratio.max() <= bound[k], (s, ratio.max(), bound[k])
             if k == 0:  # not vacuous where the model is meant to win: the small balls
                 assert bound[k] <= 8 * ratio.max(), (s, ratio.max(), bound[k])
-        # the other bounds alone at the smallest radius: above the Taylor one, so that the
-        # soundness test of rho_curve above covers the Taylor bound
+        # the mean-value forms alone at the smallest radius: above the Taylor one (the
+        # attitude split, off here, is below both there: the soundness test of rho_curve
+        # above covers it, and _split_soundness_on below covers it directly)
         with monkeypatch.context() as m:
             m.setattr(rh, "_taylor_bounds", lambda *a, **k: None)
+            m.setattr(rh, "_split_bounds", lambda *a, **k: None)
             L, _ = rh._h_ratio_bounds(b, z, h, s_grid[:1], all_time)
         assert L[0] is not None and bound[0] < L[0], (bound[0], L[0])
+
+
+def _split_h(b, z):
+    """A rotation-like h with h(0) = 0 for :func:`verify.rho._split_bounds`: trigonometric
+    in the attitude coordinates z[3:6], polynomial in the others, time-dependent."""
+    th = z[3:6]
+    return ca.vertcat(
+        ca.sin(th[0]) * (1 + z[7]) + 2.0 * z[0] * (1 + 0.5 * ca.sin(b.t)),
+        (ca.cos(th[1]) + 1.0) * z[8] * z[12] + 3.0 * z[13] * ca.cos(b.t),
+        z[9] * z[10] * ca.sin(th[0] + th[1]) + 4.0 * ca.sin(th[2]) * z[14],
+        ca.fabs(z[6]) * z[15] * ca.cos(th[2]) - z[16],
+        (ca.cos(th[0]) - 1.0) * z[11] + ca.sin(th[1] * z[1]) * z[2],
+        z[17] * (2.0 + ca.sin(th[2] + b.t)) * (1 + z[6] * z[7]))
+
+
+def test_split_bound_is_exact_for_a_linear_h_and_sound_for_a_rotation_like_one():
+    """The attitude split of rho (verify/rho._split_bounds): for h(z) = A z it gives
+    sqrt(||A_theta||^2 + ||A_y||^2) (the closed form of its Cauchy-Schwarz step, at or above
+    ||A||_2) on every piece; for a rotation-like h it lies above ||h|| / ||z|| at fresh
+    random points of the ball, of its sphere, near the origin, at pure-attitude points (y =
+    0) and attitude-dominated ones, over the whole time block, and within 3x of them."""
+    rng = np.random.default_rng(41)
+    b = _FakeBuilder()
+    z = ca.SX.sym("z", 18)
+    A = rng.normal(size=(6, 18))
+    s_grid = np.array([0.05, 0.3, 0.8])
+    out = rh._split_bounds(b, z, ca.mtimes(ca.DM(A), z), s_grid)
+    assert out is not None
+    th = list(rh.SPLIT_COORDS)
+    ys = [i for i in range(18) if i not in th]
+    closed = math.hypot(np.linalg.norm(A[:, th], 2), np.linalg.norm(A[:, ys], 2))
+    for v in out:
+        assert np.all(v >= closed) and np.all(v >= np.linalg.norm(A, 2))
+        np.testing.assert_allclose(v, closed, rtol=1e-8)
+    h = _split_h(b, z)
+    out = rh._split_bounds(b, z, h, s_grid)
+    assert out is not None
+    F = ca.Function("h", [b.t, b.p, z], [h]).map(4 * POINTS)
+    for s, v in zip(s_grid, out, strict=True):
+        bound = float(np.max(v))
+        assert np.isfinite(bound)
+        Z = _ball(rng, 4 * POINTS, 18, s)
+        n = POINTS // 2
+        d = rng.normal(size=(18, n))
+        Z[:, :n] = d / np.linalg.norm(d, axis=0) * s  # the sphere
+        Z[:, n:2 * n] *= 1e-3  # near the origin
+        Z[np.ix_(ys, range(2 * n, 3 * n))] = 0.0  # pure attitude
+        Z[np.ix_(th, range(3 * n, 4 * n))] *= 0.9 * s / np.linalg.norm(
+            Z[np.ix_(th, range(3 * n, 4 * n))], axis=0)  # the attitude near the sphere
+        Z[np.ix_(ys, range(3 * n, 4 * n))] *= 0.4
+        t = rng.uniform(0.0, 1.0, (1, Z.shape[1]))
+        H = np.asarray(F(t, np.zeros((0, Z.shape[1])), Z))
+        ratio = np.linalg.norm(H, axis=0) / np.linalg.norm(Z, axis=0)
+        assert ratio.max() <= bound, (s, ratio.max(), bound)
+        assert bound <= 3.0 * ratio.max(), (s, ratio.max(), bound)
+
+
+def _split_soundness_on(path: Path, s_fractions, seed: int):
+    """:func:`verify.rho._split_bounds` of h = S_dot + e2 on a real problem against
+    ||h(z)|| / ||z|| at fresh random points per radius: POINTS uniform in the ball, and as
+    many again on its sphere, near the origin, at pure-attitude points, at attitude-dominated
+    ones and along +- the top right-singular vectors of dh/dz(0); t over three horizons (the
+    bound holds for every t >= 0 through the lifted angles), the parameters over their box.
+    Returns the split bounds and the sampled maxima."""
+    from auvsym.control.rise_nn import gain_vector
+    from auvsym.verify import lift
+
+    problem = auvsym.build_problem(path)
+    es = problem.error_system
+    R = problem.region.R_op
+    s_grid = R * np.asarray(s_fractions)
+    rng = np.random.default_rng(seed)
+    th = list(rh.SPLIT_COORDS)
+    ys = [i for i in range(18) if i not in th]
+    bounds, worst = [], []
+    for traj in problem.trajectories:
+        b = Builder(problem, traj)
+        z = z_syms()
+        h = es.S_function(z[0:6], z[6:12], z[12:18], b.jet,
+                          ca.DM(gain_vector(problem.gains)))[1] + z[6:12]
+        all_time = lift.lifts(b.fn("h", [z], h), 0)
+        out = rh._split_bounds(b, z, h, s_grid, all_time)
+        assert out is not None
+        bound = np.array([float(np.max(v)) for v in out])
+        assert np.all(np.isfinite(bound))
+        m = 2 * POINTS
+        Fh = b.fn("h", [z], h).map(m)
+        J = b.fn("J", [z], ca.jacobian(h, z))
+        ws = []
+        for s in s_grid:
+            t = rng.uniform(0.0, 3.0 * traj.horizon, (1, m))
+            p = (traj.box[:, 0:1] + (traj.box[:, 1:2] - traj.box[:, 0:1])
+                 * rng.random((traj.n_parameters, m)) if traj.n_parameters
+                 else np.zeros((0, m)))
+            Z = _ball(rng, m, 18, s)
+            q = POINTS // 5
+            d = rng.normal(size=(18, q))
+            Z[:, POINTS:POINTS + q] = d / np.linalg.norm(d, axis=0) * s
+            Z[:, POINTS + q:POINTS + 2 * q] *= 1e-3
+            Z[np.ix_(ys, range(POINTS + 2 * q, POINTS + 3 * q))] = 0.0
+            sl = list(range(POINTS + 3 * q, POINTS + 4 * q))
+            Z[np.ix_(th, sl)] *= 0.9 * s / np.linalg.norm(Z[np.ix_(th, sl)], axis=0)
+            Z[np.ix_(ys, sl)] *= 0.3
+            for i in range(POINTS + 4 * q, m):
+                Ji = np.asarray(J(t[0, i], p[:, i], np.zeros(18)))
+                v = np.linalg.svd(Ji)[2][i % 2]
+                Z[:, i] = (1 if i % 4 < 2 else -1) * s * rng.uniform(0.5, 1.0) * v
+            H = np.asarray(Fh(t, p, Z))
+            ratio = np.linalg.norm(H, axis=0) / np.linalg.norm(Z, axis=0)
+            ws.append(float(ratio.max()))
+        bounds.append(bound)
+        worst.append(np.array(ws))
+    return s_grid, np.maximum.reduce(bounds), np.maximum.reduce(worst)
+
+
+def test_split_bound_of_h_on_the_station_lies_above_fresh_random_ratios():
+    s_grid, bound, worst = _split_soundness_on(BLUEROV, [1.0 / 6.0, 1.0], seed=91)
+    assert np.all(worst <= bound), (worst, bound)
+    # not vacuous (and tighter than the ball Taylor models alone at R_op: 12.7x there)
+    assert np.all(bound <= 8 * worst), (bound / worst)
+
+
+@pytest.mark.slow  # fast representative: the station test above
+def test_split_bound_of_h_on_the_survey_lies_above_fresh_random_ratios():
+    s_grid, bound, worst = _split_soundness_on(EXAMPLES["bluerov2_heavy"],
+                                               [1.0 / 6.0, 0.5, 1.0], seed=92)
+    assert np.all(worst <= bound), (worst, bound)

@@ -384,6 +384,9 @@ def _h_ratio_bounds(b, z, h, s_grid, all_time: bool = False
       of the c_ab), and row by row (|z^T H_i z| <= ||H_i||_2 ||z||^2 for the Hessian H_i of
       h_i, so sqrt(sum_i ||H_i||_2^2)). A0 is enclosed over time only.
 
+    Per piece also the ball Taylor models of h (:func:`_taylor_bounds`) and the attitude
+    split (:func:`_split_bounds`: h = f(theta) + g(theta, y), theta the attitude errors).
+
     Every matrix norm is bounded by :func:`interval_matrix_norm` of an interval enclosure.
     ``all_time``: every enclosure over every t >= 0, the time block lifted to angles
     (:func:`piecewise_matrix_norms`); else over the time block as it is.
@@ -431,6 +434,10 @@ def _h_ratio_bounds(b, z, h, s_grid, all_time: bool = False
                 so = round_up(a0 + round_up(float(s) * lam))
                 best = so if best is None else np.minimum(best, so)
         bests.append(best)
+    split = _split_bounds(b, z, h, s_grid, all_time, existing=bests)
+    if split is not None:  # the second-order model below stops where it no longer wins
+        bests = [sp if bt is None else np.minimum(bt, sp) for bt, sp in zip(bests, split,
+                                                                              strict=True)]
     taylor = _taylor_bounds(b, z, h, s_grid, all_time, existing=bests)
     out: list[float | None] = []
     for j_s, best in enumerate(bests):
@@ -450,6 +457,12 @@ def _h_ratio_bounds(b, z, h, s_grid, all_time: bool = False
         how += ("; per piece the smaller of that and the second-order form ||dh/dz(0)||_2 + "
                 "s sum_j int (1 - tau) dtau lambda(tau_j s), lambda bounding the second "
                 "derivative of h block by block (e1, e2, r; h is linear in r) and row by row")
+    if split is not None:
+        how += ("; per piece also the attitude split: h = f(theta) + g(theta, y) with theta "
+                "the attitude errors e1[3:6], f(theta) = h(theta, 0) by its ball Taylor "
+                "models, g by second-order ball Taylor models in y alone over cells (time "
+                "ranges times boxes of theta, refined where the bound is largest), "
+                "||h|| / ||z|| <= sqrt(L_f^2 + G^2)")
     if taylor is not None:
         how += ("; per piece also the ball Taylor models of h (verify/taylor.py: every node of "
                 "h's graph as c + a^T z + q, |q| <= Q ||z||^2 on the ball ||z|| <= s, or as c + "
@@ -477,34 +490,15 @@ def _taylor_bounds(b, z, h, s_grid, all_time: bool = False, pieces: int = TIME_P
     with no constant term, whatever the width of the enclosure [c]."""
     from auvsym.verify import taylor as tm
 
-    F = b.fn("h_taylor", [z], h)
-    blocks = [*b.time_blocks(), Block.ball("z", 18, float(np.max(s_grid)))]
-    if all_time:
-        lifted, first, _split, domain, _factor = lift_blocks(F, blocks)
-        if domain != lift.ALL_TIME:
-            return None
-        if first and first[0].name == "angles":
-            F = lifted
-            blocks = [first[0], *blocks[1:]]
-    x = ca.SX.sym("x", sum(bl.size for bl in blocks))
-    args, j = [], 0
-    for bl in blocks:
-        args.append(x[j : j + bl.size])
-        j += bl.size
-    G = ca.Function("G", [x], [F(*args)])
-    n_w = j - 18
+    dense = _dense_input(b, b.fn("h_taylor", [z], h), 18, all_time)
+    if dense is None:
+        return None
+    G, n_w, lo, hi = dense
     try:
         model = tm.BallTaylor(G, slice(n_w, n_w + 18))
     except (NotImplementedError, ValueError, RuntimeError):
         return None
-    boxes = [bl.box() for bl in blocks[:-1]]
-    lo = np.concatenate([bx[0] for bx in boxes] + [np.zeros(18)])
-    hi = np.concatenate([bx[1] for bx in boxes] + [np.zeros(18)])
-    L = np.repeat(lo[:, None], pieces, axis=1)
-    H = np.repeat(hi[:, None], pieces, axis=1)
-    edges = np.linspace(lo[0], hi[0], pieces + 1)
-    edges[0], edges[-1] = lo[0], hi[0]
-    L[0], H[0] = edges[:-1], edges[1:]
+    L, H = _time_pieces(lo, hi, pieces)
     k = len(s_grid)
     # the radii a little above the grid's (as for the other enclosures)
     radii = np.repeat(np.asarray(s_grid, float) * (1 + 1e-12), pieces)
@@ -523,6 +517,209 @@ def _taylor_bounds(b, z, h, s_grid, all_time: bool = False, pieces: int = TIME_P
             nxt = existing[min(up, key=lambda j: s_grid[j])]
             if nxt is not None and not np.any(b2 < nxt):
                 break
+    return out
+
+
+def _dense_input(b, F, n_z: int, all_time: bool):
+    """F(t, p, v) (v in R^n_z) as a Function of one dense input x = [w; v] for the Taylor
+    models, w the time block (or, with ``all_time``, the angles its sinusoids lift to) and
+    the parameters: (G, len(w), lo, hi) with [lo, hi] the box of x (zeros for v); None when
+    ``all_time`` and F does not lift."""
+    blocks = [*b.time_blocks(), Block.ball("v", n_z, 1.0)]
+    if all_time:
+        lifted, first, _split, domain, _factor = lift_blocks(F, blocks)
+        if domain != lift.ALL_TIME:
+            return None
+        if first and first[0].name == "angles":
+            F = lifted
+            blocks = [first[0], *blocks[1:]]
+    x = ca.SX.sym("x", sum(bl.size for bl in blocks))
+    args, j = [], 0
+    for bl in blocks:
+        args.append(x[j : j + bl.size])
+        j += bl.size
+    G = ca.Function("G", [x], [F(*args)])
+    boxes = [bl.box() for bl in blocks[:-1]]
+    lo = np.concatenate([bx[0] for bx in boxes] + [np.zeros(n_z)])
+    hi = np.concatenate([bx[1] for bx in boxes] + [np.zeros(n_z)])
+    return G, j - n_z, lo, hi
+
+
+def _time_pieces(lo, hi, pieces: int):
+    """``pieces`` columns of the box [lo, hi] that split its first coordinate evenly and
+    cover it (the pieces of :func:`piecewise_matrix_norms`)."""
+    L = np.repeat(lo[:, None], pieces, axis=1)
+    H = np.repeat(hi[:, None], pieces, axis=1)
+    edges = np.linspace(lo[0], hi[0], pieces + 1)
+    edges[0], edges[-1] = lo[0], hi[0]
+    L[0], H[0] = edges[:-1], edges[1:]
+    return L, H
+
+
+#: The coordinates of z split off by :func:`_split_bounds`: the attitude errors e1[3:6], the
+#: only ones h is not polynomial in (they enter through J(eta), eta = eta_d - e1; with them
+#: at 0 the remainder of the second-order model nearly vanishes). Any choice would be sound.
+SPLIT_COORDS = (3, 4, 5)
+#: Boxes per split coordinate of the initial cover of [-s, s]^3 in :func:`_split_bounds`.
+SPLIT_GRID = 3
+#: Rounds of refinement of :func:`_split_bounds` per radius, and the cells refined per round.
+SPLIT_ROUNDS = 5
+SPLIT_REFINE = 8
+#: No refinement at a radius where the first cover's bound is above this many times the
+#: other bounds (:func:`_split_bounds`).
+SPLIT_SKIP = 1.25
+
+
+def _dist2_down(lo, hi) -> float:
+    """The squared distance from 0 to the box [lo, hi], rounded down (a sum of three
+    squares: a relative 1e-12 covers its roundings)."""
+    return float(np.sum(np.maximum(0.0, np.maximum(lo, -hi)) ** 2)) * (1 - 1e-12)
+
+
+def _split_bounds(b, z, h, s_grid, all_time: bool = False, pieces: int = TIME_PIECES,
+                  existing: list[np.ndarray | None] | None = None
+                  ) -> list[np.ndarray] | None:
+    """Per s of the grid, per time piece, a bound of sup ||h(z)|| / ||z|| over the ball of
+    radius s with the attitude errors theta = z[SPLIT_COORDS] split off (y the other 15
+    coordinates): h(z) = f(theta) + g(theta, y), f(theta) = h(theta, 0), g = h - f, so
+    that f(0) = 0 and g(theta, 0) = 0 for every theta (exactly, as real functions).
+
+    - ||f(theta)|| <= L_f ||theta|| on each time piece: the ball Taylor models of f on the
+      3-ball of radius s (||theta|| <= ||z||), the smaller of the first- and second-order
+      ratio bounds;
+    - cells: a time range (consecutive pieces, the exact union of their boxes) times a box
+      Theta of theta. For theta in Theta, ||y|| <= s_c = sqrt(s^2 - d^2) with d the distance
+      from 0 to Theta, and ||g(theta, y)|| <= G_c ||y|| by the second-order ball Taylor model
+      of g in y alone (the ball of radius s_c), theta an interval input in Theta like time:
+      where g is not polynomial, theta is confined to a small box and the remainders (of the
+      order of the rotations' third derivatives times the velocity terms) shrink with it;
+    - so on a piece of the cell's time range ||h|| / ||z|| <= (L_f ||theta|| + G_c ||y||) /
+      sqrt(||theta||^2 + ||y||^2) <= sqrt(L_f^2 + G_c^2) (Cauchy-Schwarz), and the bound
+      of a piece is the largest over the cells whose time range holds it.
+
+    The cells start as the whole time block times the SPLIT_GRID^3 boxes of [-s, s]^3 (which
+    holds every theta of the ball); then, SPLIT_ROUNDS times, each of the SPLIT_REFINE
+    cells of largest bound is replaced by two halves, along time or along its box's longest
+    edge, whichever pair has the smaller larger bound (both pairs cover the cell: the
+    choice only affects tightness); not at a radius where the first cover's bound is above
+    SPLIT_SKIP times the largest of ``existing`` (the other bounds per radius and piece, a
+    shortcut only). f and g are lifted together; when that lift's first angle (the one the
+    pieces split) is not the one of h's own lift (:func:`_taylor_bounds`), its pieces are
+    not the other bounds' pieces and each piece gets the largest bound over the pieces.
+    inf where a model was refused, None when the models do not apply (as
+    :func:`_taylor_bounds`)."""
+    from auvsym.verify import taylor as tm
+
+    th = list(SPLIT_COORDS)
+    ys = [i for i in range(18) if i not in th]
+    # v = [theta; y]: z_i = v[order.index(i)]
+    order = th + ys
+    v = ca.SX.sym("v", 18)
+    z_of_v = ca.vertcat(*[v[order.index(i)] for i in range(18)])
+    h_v = ca.substitute(h, z, z_of_v)
+    f_v = ca.substitute(h_v, v[3:18], ca.SX.zeros(15))
+    # g and f in one Function, so that they are lifted to the same angles (their pieces
+    # are combined below)
+    F_split = b.fn("h_split", [v], ca.vertcat(h_v - f_v, f_v))
+    dense = _dense_input(b, F_split, 18, all_time)
+    if dense is None:
+        return None
+    same_pieces = True
+    if all_time:
+        mine = lift.lift_time(F_split, 0).groups
+        theirs = lift.lift_time(b.fn("h_taylor", [z], h), 0).groups
+        same_pieces = (bool(mine) and bool(theirs) and mine[0].base is not None
+                       and mine[0].base == theirs[0].base)
+    G, nw, lo, hi = dense
+    x = ca.SX.sym("x", G.nnz_in(0))
+    gx = G(x)
+    try:
+        # g: the ball is y, theta an interval input; f: the ball is theta (y is 0 in lo, hi)
+        g2 = tm.SecondOrderTaylor(ca.Function("g", [x], [gx[0:6]]), slice(nw + 3, nw + 18))
+        Gf = ca.Function("f", [x], [gx[6:12]])
+        f1 = tm.BallTaylor(Gf, slice(nw, nw + 3))
+        f2 = tm.SecondOrderTaylor(Gf, slice(nw, nw + 3))
+    except (NotImplementedError, ValueError, RuntimeError):
+        return None
+    Lp, Hp = _time_pieces(lo, hi, pieces)
+    n = SPLIT_GRID
+    out: list[np.ndarray] = []
+    for s in np.asarray(s_grid, float):
+        r = float(s) * (1 + 1e-12)  # a little above the radius, as the other enclosures
+        rf = np.full(pieces, r)
+        lf = np.minimum(tm.ratio_bounds(f1.evaluate(Lp, Hp, rf), rf, interval_matrix_norm),
+                        tm.second_order_ratio_bounds(f2.evaluate(Lp, Hp, rf), rf,
+                                                     interval_matrix_norm))
+
+        def evaluate(cells, r=r):
+            """G_c of each cell (t0, t1, blo, bhi): pieces t0 .. t1 - 1, theta in the box."""
+            cl = np.stack([Lp[:, c[0]] for c in cells], axis=1)
+            ch = np.stack([Hp[:, c[1] - 1] for c in cells], axis=1)
+            sy = np.empty(len(cells))
+            for k, (_t0, _t1, blo, bhi) in enumerate(cells):
+                cl[nw:nw + 3, k], ch[nw:nw + 3, k] = blo, bhi
+                sy[k] = math.sqrt(max(r * r - _dist2_down(blo, bhi), 0.0)) * (1 + 1e-12)
+            return tm.second_order_ratio_bounds(g2.evaluate(cl, ch, sy), sy,
+                                                interval_matrix_norm)
+
+        def value(cell, g, lf=lf):
+            return math.hypot(float(np.max(lf[cell[0]:cell[1]])), float(g))
+
+        edges = np.linspace(-r, r, n + 1)
+        edges[0], edges[-1] = -r, r
+        cells = []
+        for idx in np.ndindex(*(n,) * 3):
+            blo = np.array([edges[i] for i in idx])
+            bhi = np.array([edges[i + 1] for i in idx])
+            if _dist2_down(blo, bhi) < r * r:
+                cells.append((0, pieces, blo, bhi))  # else certainly no point of the ball
+        gs = list(evaluate(cells))
+        rounds = SPLIT_ROUNDS
+        ex = None if existing is None else existing[len(out)]
+        if ex is not None and np.all(np.isfinite(ex)):
+            first = max(value(c, g) for c, g in zip(cells, gs, strict=True))
+            if first > SPLIT_SKIP * float(np.max(ex)):
+                rounds = 0
+        for _ in range(rounds):
+            vals = [value(c, g) for c, g in zip(cells, gs, strict=True)]
+            if not np.all(np.isfinite(vals)):
+                break
+            worst = list(np.argsort(vals)[::-1][:SPLIT_REFINE])
+            kids = []
+            for i in worst:
+                t0, t1, blo, bhi = cells[i]
+                tm_ = (t0 + t1) // 2
+                j = int(np.argmax(bhi - blo))
+                mid = 0.5 * (blo[j] + bhi[j])
+                bhi_a, blo_b = bhi.copy(), blo.copy()
+                bhi_a[j], blo_b[j] = mid, mid
+                by_t = ([(t0, tm_, blo, bhi), (tm_, t1, blo, bhi)] if t1 - t0 > 1 else [])
+                by_th = [(t0, t1, blo, bhi_a), (t0, t1, blo_b, bhi)]
+                # a half of the box that certainly misses the ball is dropped
+                by_th = [c for c in by_th if _dist2_down(c[2], c[3]) < r * r]
+                kids.append((by_t, by_th))
+            flat = [c for by_t, by_th in kids for c in by_t + by_th]
+            gk = list(evaluate(flat))
+            k = 0
+            new_cells, new_gs = [], []
+            for by_t, by_th in kids:
+                gt, gh = gk[k:k + len(by_t)], gk[k + len(by_t):k + len(by_t) + len(by_th)]
+                k += len(by_t) + len(by_th)
+                mt = max((value(c, g) for c, g in zip(by_t, gt, strict=True)), default=np.inf)
+                mh = max((value(c, g) for c, g in zip(by_th, gh, strict=True)), default=0.0)
+                pick, pg = (by_t, gt) if mt < mh else (by_th, gh)
+                new_cells += pick
+                new_gs += pg
+            keep = [i for i in range(len(cells)) if i not in set(worst)]
+            cells = [cells[i] for i in keep] + new_cells
+            gs = [gs[i] for i in keep] + new_gs
+        per_piece = np.zeros(pieces)
+        for (t0, t1, _blo, _bhi), g in zip(cells, gs, strict=True):
+            per_piece[t0:t1] = np.maximum(per_piece[t0:t1], g)
+        # two squares, a sum and a sqrt: a relative 1e-12 covers their roundings; per piece
+        # only when the pieces are the other bounds' (same_pieces), else the largest
+        bound = np.sqrt(lf * lf + per_piece * per_piece) * (1 + 1e-12)
+        out.append(bound if same_pieces else np.full(pieces, np.max(bound)))
     return out
 
 
