@@ -560,10 +560,12 @@ def _time_pieces(lo, hi, pieces: int):
 #: only ones h is not polynomial in (they enter through J(eta), eta = eta_d - e1; with them
 #: at 0 the remainder of the second-order model nearly vanishes). Any choice would be sound.
 SPLIT_COORDS = (3, 4, 5)
-#: Boxes per split coordinate of the initial cover of [-s, s]^3 in :func:`_split_bounds`.
-SPLIT_GRID = 3
+#: Boxes per split coordinate of the initial cover of [-s, s]^3 in :func:`_split_bounds`,
+#: and of the cheaper cover that decides whether to refine at all.
+SPLIT_GRID = 5
+SPLIT_PROBE = 3
 #: Rounds of refinement of :func:`_split_bounds` per radius, and the cells refined per round.
-SPLIT_ROUNDS = 5
+SPLIT_ROUNDS = 3
 SPLIT_REFINE = 8
 #: No refinement at a radius where the first cover's bound is above this many times the
 #: other bounds (:func:`_split_bounds`).
@@ -598,14 +600,16 @@ def _split_bounds(b, z, h, s_grid, all_time: bool = False, pieces: int = TIME_PI
       of a piece is the largest over the cells whose time range holds it.
 
     The cells start as the whole time block times the SPLIT_GRID^3 boxes of [-s, s]^3 (which
-    holds every theta of the ball); then, SPLIT_ROUNDS times, each of the SPLIT_REFINE
-    cells of largest bound is replaced by two halves, along time or along its box's longest
-    edge, whichever pair has the smaller larger bound (both pairs cover the cell: the
-    choice only affects tightness); not at a radius where the first cover's bound is above
-    SPLIT_SKIP times the largest of ``existing`` (the other bounds per radius and piece, a
-    shortcut only). f and g are lifted together; when that lift's first angle (the one the
-    pieces split) is not the one of h's own lift (:func:`_taylor_bounds`), its pieces are
-    not the other bounds' pieces and each piece gets the largest bound over the pieces.
+    holds every theta of the ball; the boxes that certainly miss the ball are left out);
+    then, SPLIT_ROUNDS times, each of the SPLIT_REFINE cells of largest bound is replaced by
+    two halves, along time or along its box's longest edge, whichever pair has the smaller
+    larger bound (both pairs cover the cell: the choice only affects tightness). Where the
+    cover by SPLIT_PROBE^3 boxes is above SPLIT_SKIP times the largest of ``existing`` (the
+    other bounds per radius and piece) that cover is kept as it is (a shortcut only).
+
+    f and g are lifted together; when that lift's first angle (the one the pieces split) is
+    not the one of h's own lift (:func:`_taylor_bounds`), its pieces are not the other
+    bounds' pieces and each piece gets the largest bound over the pieces.
     inf where a model was refused, None when the models do not apply (as
     :func:`_taylor_bounds`)."""
     from auvsym.verify import taylor as tm
@@ -665,21 +669,30 @@ def _split_bounds(b, z, h, s_grid, all_time: bool = False, pieces: int = TIME_PI
         def value(cell, g, lf=lf):
             return math.hypot(float(np.max(lf[cell[0]:cell[1]])), float(g))
 
-        edges = np.linspace(-r, r, n + 1)
-        edges[0], edges[-1] = -r, r
-        cells = []
-        for idx in np.ndindex(*(n,) * 3):
-            blo = np.array([edges[i] for i in idx])
-            bhi = np.array([edges[i + 1] for i in idx])
-            if _dist2_down(blo, bhi) < r * r:
-                cells.append((0, pieces, blo, bhi))  # else certainly no point of the ball
-        gs = list(evaluate(cells))
+        def cover(m, r=r):
+            """The m^3 boxes of [-r, r]^3 that may meet the ball, over the whole time."""
+            edges = np.linspace(-r, r, m + 1)
+            edges[0], edges[-1] = -r, r
+            cells = []
+            for idx in np.ndindex(*(m,) * 3):
+                blo = np.array([edges[i] for i in idx])
+                bhi = np.array([edges[i + 1] for i in idx])
+                if _dist2_down(blo, bhi) < r * r:
+                    cells.append((0, pieces, blo, bhi))  # else certainly no point of the ball
+            return cells
+
         rounds = SPLIT_ROUNDS
         ex = None if existing is None else existing[len(out)]
+        cells = []
         if ex is not None and np.all(np.isfinite(ex)):
+            cells = cover(SPLIT_PROBE)
+            gs = list(evaluate(cells))
             first = max(value(c, g) for c, g in zip(cells, gs, strict=True))
             if first > SPLIT_SKIP * float(np.max(ex)):
                 rounds = 0
+        if rounds or not cells:
+            cells = cover(n)
+            gs = list(evaluate(cells))
         for _ in range(rounds):
             vals = [value(c, g) for c, g in zip(cells, gs, strict=True)]
             if not np.all(np.isfinite(vals)):
