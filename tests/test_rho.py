@@ -440,3 +440,25 @@ def test_split_bound_of_h_on_the_survey_lies_above_fresh_random_ratios():
     s_grid, bound, worst = _split_soundness_on(EXAMPLES["bluerov2_heavy"],
                                                [1.0 / 6.0, 0.5, 1.0], seed=92)
     assert np.all(worst <= bound), (worst, bound)
+
+
+def test_forms_are_combined_per_piece_only_where_their_pieces_match():
+    """For all t >= 0 each form's pieces split the first angle of its own lifted function.
+    A frequency entering h only linearly in z is absent from d2h/dz2, whose first angle is
+    then another one: its per-piece bounds must not be matched with h's pieces (taking the
+    smaller per piece would bound only the intersections of two different partitions)."""
+    import math
+
+    from auvsym.verify import rho as rho_mod
+
+    t, z = ca.SX.sym("t"), ca.SX.sym("z")
+    slow, fast = 0.3, 0.3 * math.sqrt(2)
+    h = ca.sin(slow * t) * z + ca.sin(fast * t) * z**2
+    F_h = ca.Function("h", [t, z], [h])
+    F_d2 = ca.Function("d2h", [t, z], [ca.hessian(h, z)[0]])
+    assert rho_mod._first_angle(F_h, True) == pytest.approx(slow)
+    assert rho_mod._first_angle(F_d2, True) == pytest.approx(fast)
+    assert rho_mod._first_angle(F_h, False) == rho_mod._first_angle(F_d2, False) == "t"
+    per_piece = np.array([1.0, 3.0, 2.0])
+    assert np.array_equal(rho_mod._aligned(per_piece, True), per_piece)
+    assert np.array_equal(rho_mod._aligned(per_piece, False), np.full(3, 3.0))

@@ -20,6 +20,7 @@ import numpy as np
 from auvsym.control import network as nn
 from auvsym.control.rise_nn import gain_vector
 from auvsym.verify import lift
+from auvsym.verify import taylor as tm
 from auvsym.verify.bounds import (
     GAINS_SIZE,
     BoundContext,
@@ -418,20 +419,29 @@ def _h_ratio_bounds(b, z, h, s_grid, all_time: bool = False
         radii2 = np.unique(np.concatenate([s_grid, smax * np.arange(
             1, RADIAL_STEPS_SECOND + 1) / RADIAL_STEPS_SECOND]))
         second = _second_order(b, z, Jh, radii2, all_time)
+    # the forms are combined piece by piece only where their pieces are the same sets: over
+    # [0, T] always (they split t); for all t >= 0 they split the first lifted angle of
+    # each form's own function, which must be the one of h's lift (the Taylor models' and
+    # the split's reference); a form whose first angle differs is taken at its largest
+    # value over the pieces (sound for every piece)
+    ref = _first_angle(b.fn("h_taylor", [z], h), all_time)
+    g_same = ref is not None and _first_angle(G, all_time) == ref
+    h_same = g_same and (second is None or _first_angle(
+        b.fn("d2h_dz_dw", [z], ca.vec(ca.jacobian(ca.vec(Jh), z[0:12]))), all_time) == ref)
     bests: list[np.ndarray | None] = []
     for s in s_grid:
         w1, _, n = _radial_weights(radii, float(s))
         if any(v is None for v in L1[:n]):
             first = None
         else:
-            first = round_up(np.einsum("j,jp->p", w1, np.array(L1[:n])))
+            first = _aligned(round_up(np.einsum("j,jp->p", w1, np.array(L1[:n]))), g_same)
         best = first
         if second is not None:
             a0, lam2 = second
             _, w2, n2 = _radial_weights(radii2, float(s))
             if all(v is not None for v in lam2[:n2]):
                 lam = np.einsum("j,jp->p", w2, np.array(lam2[:n2]))
-                so = round_up(a0 + round_up(float(s) * lam))
+                so = _aligned(round_up(a0 + round_up(float(s) * lam)), h_same)
                 best = so if best is None else np.minimum(best, so)
         bests.append(best)
     split = _split_bounds(b, z, h, s_grid, all_time, existing=bests)
@@ -488,8 +498,6 @@ def _taylor_bounds(b, z, h, s_grid, all_time: bool = False, pieces: int = TIME_P
     Both rest on h(0, w) = 0 for every w (S(0) = 0 for every jet, so also for the jets of
     the lifted angles): the models carry c(w) = h(0, w) exactly, so h(z, w) = a^T z + ...
     with no constant term, whatever the width of the enclosure [c]."""
-    from auvsym.verify import taylor as tm
-
     dense = _dense_input(b, b.fn("h_taylor", [z], h), 18, all_time)
     if dense is None:
         return None
@@ -612,8 +620,6 @@ def _split_bounds(b, z, h, s_grid, all_time: bool = False, pieces: int = TIME_PI
     bounds' pieces and each piece gets the largest bound over the pieces.
     inf where a model was refused, None when the models do not apply (as
     :func:`_taylor_bounds`)."""
-    from auvsym.verify import taylor as tm
-
     th = list(SPLIT_COORDS)
     ys = [i for i in range(18) if i not in th]
     # v = [theta; y]: z_i = v[order.index(i)]
@@ -758,6 +764,22 @@ def _cover_norms(G, time_blocks, radii, all_time: bool = False) -> list[np.ndarr
         out.append(None if any(e is None for e in part)
                    else np.max([cast(list, e)[0] for e in part], axis=0))
     return out
+
+
+def _first_angle(F: ca.Function, all_time: bool) -> object:
+    """What the pieces of a form built on F split: "t" over [0, T]; for every t >= 0 the
+    base frequency of the first angle F's sinusoids lift to, or None when it has none (the
+    forms' pieces then cannot be matched)."""
+    if not all_time:
+        return "t"
+    groups = lift.lift_time(F, 0).groups
+    return groups[0].base if groups and groups[0].base is not None else None
+
+
+def _aligned(per_piece: np.ndarray, same: bool) -> np.ndarray:
+    """``per_piece`` where its pieces are the reference's, else its largest value on every
+    piece (a bound of each piece whatever the partition)."""
+    return per_piece if same else np.full_like(per_piece, np.max(per_piece))
 
 
 def _second_order(b, z, Jh, radii, all_time: bool = False
