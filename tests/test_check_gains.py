@@ -272,3 +272,24 @@ def test_35d_V0_against_the_closed_form_on_the_linear_vehicle(run_cli, write_con
     need_V, need_S = c["35d_V0"]["rhs"], c["35d_set_S"]["rhs"]
     assert need_V == "inf" or need_S == "inf" or need_V <= need_S
     assert c["35d_V0"]["decides"] and not c["35d_set_S"]["decides"]
+
+
+def test_no_suggestion_on_a_config_that_holds_for_certain(certified_check, tmp_path):
+    """A certified config gets no suggested gains (the rule would propose a larger k_s than
+    the one that holds), its report says so, and --write-config keeps its gains."""
+    from helpers import CERTIFIED_LINEAR
+
+    from auvsym.verify import report as rep
+    from auvsym.verify.write_config import config_with_suggested_gains
+
+    d = json.loads(certified_check.read_text())
+    assert d["verdict"] == "holds" and d["certain"] is True
+    s = d["suggested"]
+    assert s["held"] is True and s["alpha"] is None and s["beta"] is None and s["ks"] is None
+    assert "Suggested gains: none; the configured gains hold for certain" in rep.terminal(d)
+    assert "None: the configured gains hold for certain" in rep.markdown(d)
+    data = yaml.safe_load(CERTIFIED_LINEAR.read_text())
+    out = config_with_suggested_gains(data, s, source=CERTIFIED_LINEAR,
+                                      target=tmp_path / "w.yaml")
+    assert out.replaced == {} and "hold for certain" in out.warning
+    assert rise_section(out.data, "gains") == rise_section(data, "gains")

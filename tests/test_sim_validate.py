@@ -136,10 +136,11 @@ def test_the_record_reads_what_check_gains_writes_and_upgrades_version_1(check_j
     # a version-1 file (before 2026-12-25) spelled the suggested gain k_s
     old = json.loads(json.dumps(check_json))
     del old["record_version"]
-    old["suggested"]["k_s"] = old["suggested"].pop("ks")
-    old["suggested"]["k_s_note"] = old["suggested"].pop("ks_note")
+    old["suggested"].pop("ks")
+    old["suggested"].update(k_s=123.5, k_s_note="why")
     up = CheckRecord.from_json(old)
-    assert up.version == 1 and up.suggested == rec.suggested
+    assert up.version == 1 and up.suggested["ks"] == 123.5 and up.suggested["ks_note"] == "why"
+    assert "k_s" not in up.suggested and "k_s_note" not in up.suggested
     assert up.to_json()["record_version"] == RECORD_VERSION
 
 

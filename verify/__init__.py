@@ -133,7 +133,17 @@ def check_gains(problem: Any, *, samples: int | None = None, seed: int | None = 
                              evaluator=evaluator)
     verdict = check(problem, bounds, decide_on)
     suggested = dict(verdict.suggested)
-    if suggest:
+    if suggest and verdict.holds and verdict.certain:
+        # nothing to suggest: the configured gains are certified (gains that need a larger
+        # k_s, as the rule below would give, would not be better)
+        suggested.update(alpha=None, beta=None, ks=None, held=True,
+                         note="the configured gains hold for certain: no other gains are "
+                              "suggested")
+        for s in again:  # the planned stages, reported as not needed
+            label = f"{s.name}{SUGGESTED}: not needed, the configured gains hold"
+            progress.begin(label)
+            progress.end(label)
+    elif suggest:
         a = suggested["alpha"]
         p2 = _with_gains(problem, a, suggested["beta"])
         b2 = estimate_bounds(p2, settings, reuse=bounds, progress=Labelled(progress, SUGGESTED),

@@ -227,10 +227,13 @@ def terminal(d: dict, registry: Registry | None = None) -> str:
         parts += ["", head] + [f"  {ln}" for ln in lines]
     s = d["suggested"]
     parts.append("")
-    parts.append(f"Suggested gains (same bounds, x{_g(s['margin'])} margin): alpha = "
-                 f"{_g(s['alpha'])}, beta = {_g(s['beta'])}, k_s = {_g(s.get('ks'))}"
-                 f" (alpha infimum {_g(s['alpha_infimum'])} as k_B -> min k1)")
-    if s.get("ks") is None and s.get("ks_note"):
+    if s.get("held"):
+        parts.append(f"Suggested gains: none; {s['note']}")
+    else:
+        parts.append(f"Suggested gains (same bounds, x{_g(s['margin'])} margin): alpha = "
+                     f"{_g(s['alpha'])}, beta = {_g(s['beta'])}, k_s = {_g(s.get('ks'))}"
+                     f" (alpha infimum {_g(s['alpha_infimum'])} as k_B -> min k1)")
+    if s.get("ks") is None and s.get("ks_note") and not s.get("held"):
         parts.append(f"  k_s: {s['ks_note']}")
     parts.append("")
     parts.append("Assumptions this verdict rests on")
@@ -309,9 +312,10 @@ def markdown(d: dict, registry: Registry | None = None) -> str:
             parts += ["", f"**{ln}.**"]
     s = d["suggested"]
     parts += ["", "## Suggested gains", "",
+              f"None: {s['note']}." if s.get("held") else
               f"alpha = {_g(s['alpha'])}, beta = {_g(s['beta'])}, k_s = {_g(s.get('ks'))} "
               f"(margin x{_g(s['margin'])}; alpha infimum {_g(s['alpha_infimum'])})."]
-    if s.get("ks") is None and s.get("ks_note"):
+    if s.get("ks") is None and s.get("ks_note") and not s.get("held"):
         parts.append(f"k_s: {s['ks_note']}")
     parts += ["", "## Assumptions", ""] + [f"- {a}" for a in d["assumptions"]]
     parts += [f"- {n}" for n in d["notes"]]

@@ -75,7 +75,9 @@ def config_with_suggested_gains(data: dict, suggested: dict, *, source: str | os
         out["vehicle"] = _vehicle_path(out["vehicle"], Path(source).resolve().parent,
                                        Path(target).parent)
     warning = None
-    if suggested.get("ks") is None:
+    if suggested.get("held"):
+        warning = "written with the configured gains: they hold for certain (nothing suggested)"
+    elif suggested.get("ks") is None:
         if suggested.get("region_admits_35d") is False:
             why = (f"(35d) cannot be met inside the admissible region (y(0) needs a radius of at "
                    f"least {suggested['s_required_lower_bound']:.4g}, region.R_op must stay "
