@@ -267,20 +267,13 @@ def test_taylor_bound_of_h_on_bluerov_lies_above_fresh_random_ratios(monkeypatch
     also at points along the top right-singular vectors of dh/dz, where the ratio is largest;
     not vacuous at the smallest radius (within 8x of the sampled sup) and below the
     mean-value bound there (so it is the bound rho_curve certifies there)."""
-    from auvsym.control.rise_nn import gain_vector
-    from auvsym.verify import lift
 
     problem = auvsym.build_problem(BLUEROV)
-    es = problem.error_system
     R = problem.region.R_op
     s_grid = R * np.array([1.0 / 6.0, 0.5, 1.0])
     rng = np.random.default_rng(77)
     for traj in problem.trajectories:
-        b = Builder(problem, traj)
-        z = z_syms()
-        h = es.S_function(z[0:6], z[6:12], z[12:18], b.jet,
-                          ca.DM(gain_vector(problem.gains)))[1] + z[6:12]
-        all_time = lift.lifts(b.fn("h", [z], h), 0)
+        b, z, h, all_time = _h_of(problem, traj)
         tb = rh._taylor_bounds(b, z, h, s_grid, all_time)
         assert tb is not None
         bound = np.array([float(np.max(v)) for v in tb])
@@ -377,11 +370,8 @@ def _split_soundness_on(path: Path, s_fractions, seed: int):
     ones and along +- the top right-singular vectors of dh/dz(0); t over three horizons (the
     bound holds for every t >= 0 through the lifted angles), the parameters over their box.
     Returns the split bounds and the sampled maxima."""
-    from auvsym.control.rise_nn import gain_vector
-    from auvsym.verify import lift
 
     problem = auvsym.build_problem(path)
-    es = problem.error_system
     R = problem.region.R_op
     s_grid = R * np.asarray(s_fractions)
     rng = np.random.default_rng(seed)
@@ -389,11 +379,7 @@ def _split_soundness_on(path: Path, s_fractions, seed: int):
     ys = [i for i in range(18) if i not in th]
     bounds, worst = [], []
     for traj in problem.trajectories:
-        b = Builder(problem, traj)
-        z = z_syms()
-        h = es.S_function(z[0:6], z[6:12], z[12:18], b.jet,
-                          ca.DM(gain_vector(problem.gains)))[1] + z[6:12]
-        all_time = lift.lifts(b.fn("h", [z], h), 0)
+        b, z, h, all_time = _h_of(problem, traj)
         out = rh._split_bounds(b, z, h, s_grid, all_time)
         assert out is not None
         bound = np.array([float(np.max(v)) for v in out])
@@ -462,3 +448,15 @@ def test_forms_are_combined_per_piece_only_where_their_pieces_match():
     per_piece = np.array([1.0, 3.0, 2.0])
     assert np.array_equal(rho_mod._aligned(per_piece, True), per_piece)
     assert np.array_equal(rho_mod._aligned(per_piece, False), np.full(3, 3.0))
+
+
+def _h_of(problem, traj):
+    """(builder, z, h = S_dot + e2, whether h lifts to every t >= 0) of one trajectory."""
+    from auvsym.control.rise_nn import gain_vector
+    from auvsym.verify import lift
+
+    b = Builder(problem, traj)
+    z = z_syms()
+    h = problem.error_system.S_function(z[0:6], z[6:12], z[12:18], b.jet,
+                                        ca.DM(gain_vector(problem.gains)))[1] + z[6:12]
+    return b, z, h, lift.lifts(b.fn("h", [z], h), 0)
