@@ -17,20 +17,11 @@ import yaml
 from helpers import PAPER_CONFIG, ROOT
 
 from auvsym import _io
+from auvsym import errors as E
 from auvsym.cli import main as cli_main
 from auvsym.cli.common import COMMAND_EXIT_CODES, EXIT_CODES, Stages, config_fingerprint
 from auvsym.config.schema import rise_section
-from auvsym.errors import (
-    AuvsymError,
-    CodegenError,
-    ConfigError,
-    IntegrationError,
-    ModelError,
-    PredictionError,
-    SingularityError,
-    TrackingError,
-    UsageError,
-)
+from auvsym.errors import ConfigError
 
 pytestmark = pytest.mark.e2e
 
@@ -68,19 +59,19 @@ def no_work(monkeypatch):
 
 # --------------------------------------------------------------------------- exit codes
 def test_every_error_class_has_its_exit_code():
-    assert [c.exit_code for c in (AuvsymError, ConfigError, ModelError, SingularityError,
-                                  UsageError)] == [2] * 5
-    assert IntegrationError.exit_code == 3 and CodegenError.exit_code == 4
-    assert PredictionError.exit_code == 5 and issubclass(PredictionError, AuvsymError)
-    assert TrackingError.exit_code == 6 and issubclass(TrackingError, AuvsymError)
+    assert [c.exit_code for c in (E.AuvsymError, ConfigError, E.ModelError, E.SingularityError,
+                                  E.UsageError)] == [2] * 5
+    assert E.IntegrationError.exit_code == 3 and E.CodegenError.exit_code == 4
+    assert E.PredictionError.exit_code == 5 and issubclass(E.PredictionError, E.AuvsymError)
+    assert E.TrackingError.exit_code == 6 and issubclass(E.TrackingError, E.AuvsymError)
     assert set(EXIT_CODES) == {0, 1, 2, 3, 4, 5, 6, 70, 130}
 
 
 @pytest.mark.parametrize("exc,code", [(ConfigError("gains.k1: bad"), 2),
-                                      (IntegrationError("t = 1 s"), 3),
-                                      (CodegenError("no C compiler"), 4),
-                                      (PredictionError("e1 -> 0 failed"), 5),
-                                      (TrackingError("did not track"), 6)])
+                                      (E.IntegrationError("t = 1 s"), 3),
+                                      (E.CodegenError("no C compiler"), 4),
+                                      (E.PredictionError("e1 -> 0 failed"), 5),
+                                      (E.TrackingError("did not track"), 6)])
 def test_an_auvsym_error_is_one_line_and_its_exit_code(monkeypatch, exc, code):
     import auvsym.problem
 
@@ -436,7 +427,7 @@ def _stop_integration(monkeypatch):
     import auvsym.sim.integrate as integrate
 
     def stop(*a, **k):
-        raise IntegrationError("stopped by the test")
+        raise E.IntegrationError("stopped by the test")
 
     monkeypatch.setattr(integrate, "simulate", stop)
 
