@@ -143,7 +143,7 @@ def _domain_end(t_domain) -> float | None:
         return None
 
 
-def _hook_row(key: str, fig: dict, bounds: dict, series: dict, warnings: list[str],
+def _hook_row(key: str, fig: dict, bounds: Mapping, series: dict, warnings: list[str],
               inside: np.ndarray | None = None) -> dict:
     """The row of one figure from its validation hook (``auvsym.verify.registry.Validation``
     as data: signal, statistic, label, params).

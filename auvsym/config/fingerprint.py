@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Mapping
 from typing import Any
 
 from auvsym.config.schema import Config
@@ -61,7 +62,7 @@ def fingerprint(config: Config, vehicle_file: bytes | None = None) -> dict[str, 
     return {"sha256": whole, "sections": sections}
 
 
-def differing_sections(recorded: dict[str, str], current: dict[str, str],
+def differing_sections(recorded: Mapping[str, str], current: Mapping[str, str],
                        sections: tuple[str, ...] = CHECK_SECTIONS) -> list[str]:
     """The sections among ``sections`` whose hashes differ between two fingerprints' section
     maps (a section missing from ``recorded`` counts as different)."""
