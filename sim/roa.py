@@ -446,8 +446,8 @@ def run_roa(source: ProblemSource, engine: Engine, settings: KernelSettings, *, 
     failed = [{**f.to_dict(), "items": [list(items[i]) for i in f.items]}
               for f in mapped.failures]
     table = _table(radii, runs, s_floor, mapped, items, settings.e1_threshold)
-    contradictions, unresolved, n_checked = _contradictions(source, engine, settings, runs,
-                                                            cert, check, check_source, failed)
+    contradictions, unresolved, unsettled, n_checked = _contradictions(
+        source, engine, settings, runs, cert, check, check_source, failed)
     outside, sampled = _outside_certificate(pb, settings, runs, cert, check)
     for row in table:
         n_out = sum(1 for d in outside if d["radius"] == row["radius"])
@@ -472,6 +472,7 @@ def run_roa(source: ProblemSource, engine: Engine, settings: KernelSettings, *, 
         "failed_tasks": failed,
         "contradictions": contradictions,
         "unresolved": unresolved,
+        "unsettled": unsettled,
         "outside_certificate": outside,
         "outside_certificate_label": outside_label(settings) if sampled else None,
         "sampled_condition": sampled,
@@ -485,8 +486,10 @@ def run_roa(source: ProblemSource, engine: Engine, settings: KernelSettings, *, 
                  f"{settings.rate:g} Hz); a run inside the certified radius that does not "
                  f"converge is counted under `outside_certificate`, not a contradiction"
             if settings.mode != "continuous" else
-            "every run with s <= the certified radius: fast-kernel convergence and a full "
-            "diagnostic run checked by sim/validate.py"),
+            "every run with s <= the certified radius: the fast kernel (inside the region) and "
+            "a full diagnostic run checked by sim/validate.py; a run inside the region that has "
+            "not converged by the horizon is listed under `unsettled`, no contradiction "
+            "(Theorem 2 gives e1 -> 0 with no rate)"),
         "settings": {
             "samples": samples, "seed": int(seed), "trajectory": settings.index,
             "mode": settings.mode,
@@ -545,30 +548,38 @@ def _table(radii, runs, s_floor, mapped, items, thr: float) -> list[dict]:
 def _contradictions(source, engine, settings, runs, cert, check, check_source, failed):
     """Theorem 2's predictions for the runs inside the certified radius (none without one).
 
-    A contradiction is a run that the integrator finished but that did not converge (fast
-    kernel), or a failed prediction of its full diagnostic run (:func:`theorem_task`). A run
-    the integrator could not finish (in either) proves nothing about the theorem: it is listed
-    as *unresolved* instead. Only in continuous mode: Theorem 2 is about the continuous law; a
-    sampled-data run is that law discretised, and its failure at a given rate is no
+    A contradiction is a run that the integrator finished but that left the operating region
+    (fast kernel; the certificate keeps z inside it), or a failed prediction of its full
+    diagnostic run (:func:`theorem_task`). A run that stayed inside but has not converged by
+    the horizon is none: Theorem 2 gives e1 -> 0 with no rate (it is listed as *unsettled*).
+    A run the integrator could not finish (in either) proves nothing about the theorem: it is
+    listed as *unresolved* instead. Only in continuous mode: Theorem 2 is about the continuous
+    law; a sampled-data run is that law discretised, and its failure at a given rate is no
     contradiction.
 
     Returns
     -------
-    (contradictions, unresolved, number of runs inside)
+    (contradictions, unresolved, unsettled, number of runs inside)
     """
     if cert is None or check is None or settings.mode != "continuous":
-        return [], [], 0
+        return [], [], [], 0
     inside = [d for d in runs if d.get("reached") and d["s"] <= cert * (1 + 1e-12)]
-    out, unresolved = [], []
+    out, unresolved, unsettled = [], [], []
+    R_op = problem_for(source).region.R_op
     for d in inside:
         if not d["success"]:
             unresolved.append(_contradiction(d, [f"the integrator did not finish the run: "
                                                  f"{d.get('message', '')}"], "kernel"))
         elif not d["converged"]:
-            why = (f"did not converge (fast kernel): max ||z|| {d['max_z']:.4g} (R_op "
-                   f"{problem_for(source).region.R_op:g}), final max |e1| "
-                   f"{d['final_e1_max']:.4g} (threshold {settings.e1_threshold:g})")
-            out.append(_contradiction(d, [why], "kernel"))
+            state = (f"max ||z|| {d['max_z']:.4g} (R_op {R_op:g}), final max |e1| "
+                     f"{d['final_e1_max']:.4g} (threshold {settings.e1_threshold:g})")
+            if d["max_z"] > R_op:
+                out.append(_contradiction(d, [f"left the operating region (fast kernel): "
+                                              f"{state}"], "kernel"))
+            else:
+                unsettled.append(_contradiction(d, [f"not converged by the horizon, inside "
+                                                    f"the region (no contradiction: Theorem 2 "
+                                                    f"gives no rate): {state}"], "kernel"))
     check_runs = [d for d in inside if d["success"]]
     if check_runs:
         fn = functools.partial(theorem_task, (source, settings, check, check_source))
@@ -584,7 +595,7 @@ def _contradictions(source, engine, settings, runs, cert, check, check_source, f
         failed += [{**f.to_dict(), "items": [["theorem", check_runs[i]["radius_index"],
                                               check_runs[i]["run_index"]] for i in f.items]}
                    for f in mapped.failures]
-    return out, unresolved, len(inside)
+    return out, unresolved, unsettled, len(inside)
 
 
 def outside_label(settings: KernelSettings) -> str:

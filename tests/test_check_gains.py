@@ -145,8 +145,10 @@ def test_suggested_gains_hold(run_cli, write_config, tmp_path):
     assert rise_section(written, "gains")["ks"] == pytest.approx(s["ks"])
     assert rise_section(written, "gains")["alpha"] == pytest.approx([s["alpha"]] * 6)
     assert rise_section(written, "gains")["beta"] == pytest.approx(s["beta"])
-    assert {k: v for k, v in written.items() if k not in ("gains", "vehicle")} == \
-        {k: v for k, v in cfg.items() if k not in ("gains", "vehicle")}
+    assert {k: v for k, v in written.items() if k not in ("controller", "vehicle")} == \
+        {k: v for k, v in cfg.items() if k not in ("controller", "vehicle")}
+    assert rise_section(written, "network") == rise_section(cfg, "network")
+    assert written["controller"]["type"] == cfg["controller"]["type"]
     assert (out.parent / written["vehicle"]).resolve() == (tmp_path / "vehicles" / "toy.yaml")
     info = run_cli("info", out)
     assert info.returncode == 0, info.stderr

@@ -27,7 +27,10 @@ def _config(tmp_path, **changes):
     data = yaml.safe_load(LINEAR.read_text())
     data["vehicle"] = str(TOY_VEHICLE)
     for key, value in changes.items():
-        data[key] = value
+        if key in ("gains", "network"):  # rise_nn's settings
+            data["controller"]["settings"][key] = value
+        else:
+            data[key] = value
     path = tmp_path / "config.yaml"
     path.write_text(yaml.safe_dump(data, sort_keys=False))
     return path

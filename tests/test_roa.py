@@ -184,11 +184,12 @@ def test_theorem_task_reproduces_simulate_table(tmp_path, check_json):
     same rows, same outcome, same failures (here for the config's own initial state)."""
     from auvsym.sim.montecarlo import KernelSettings
     from auvsym.sim.roa import certified_radius, theorem_task
+    from auvsym.verify.record import CheckRecord
 
     src = ProblemSource.of(PAPER_CONFIG)
     pb = problem_for(src)
-    check = json.loads(check_json.read_text())
-    assert certified_radius(check) == (None, check["choices"]["region_of_attraction_radius"])
+    check = CheckRecord.from_json(json.loads(check_json.read_text()))
+    assert certified_radius(check) == (None, check.choice("region_of_attraction_radius"))
     settings = KernelSettings.resolve(pb, horizon=20.0)
     got = theorem_task((src, settings, check, "test"), (pb.eta0, pb.nu0))
     out = tmp_path / "sim"
@@ -235,12 +236,13 @@ def test_roa_failed_task_exit_3_with_partial_results(tmp_path, capsys, monkeypat
 
 @pytest.mark.slow
 def test_contradiction_reported_exit_5(tmp_path, capsys, monkeypatch, check_json):
-    """The plumbing of the theorem checks (item 4). No config is certified today (check-gains
-    has no certified bound of rho, so a (35d) pass is never certain), so the decision is
-    replaced: the real check-gains result is taken as certifying radius 1890. Runs of 1 s
-    inside it cannot have converged: each is a contradiction, found by the fast kernel and by
-    the full diagnostic run (validate's convergence row), with its seed and initial state;
-    the run outside the radius is not checked; exit 5 after all outputs are written."""
+    """The plumbing of the theorem checks (item 4). The paper's config is not certified, so
+    the decision is replaced: the real check-gains result is taken as certifying radius 1890,
+    and its zeta1 is lowered on purpose below the realized ||N_d|| (a certified figure
+    broken). Each run inside the radius contradicts it in its full diagnostic run
+    (validate's zeta1 row), with its seed and initial state; runs of 1 s have not converged
+    either, which is no contradiction (Theorem 2 gives no rate: listed as unsettled); the run
+    outside the radius is not checked; exit 5 after all outputs are written."""
     import auvsym.sim.roa as roa_mod
 
     monkeypatch.setattr(roa_mod, "certified_radius", lambda check: (1890.0, 1890.0))
@@ -248,6 +250,7 @@ def test_contradiction_reported_exit_5(tmp_path, capsys, monkeypatch, check_json
     # verdict covers
     cert = json.loads(check_json.read_text())
     cert.update(verdict="holds", certain=True)
+    cert["bounds"]["zeta1"].update(value=1e-9, bound=1e-9, method="bound")
     certified = tmp_path / "certified.json"
     certified.write_text(json.dumps(cert))
     out = tmp_path / "roa"
@@ -256,13 +259,15 @@ def test_contradiction_reported_exit_5(tmp_path, capsys, monkeypatch, check_json
                  "--quiet", "--out", str(out)])
     assert code == 5
     err = capsys.readouterr().err
-    assert err.count("CONTRADICTION") == 4  # 2 runs x (kernel, validate)
+    assert err.count("CONTRADICTION") == 2  # 2 runs x validate's zeta1 row
     data = json.loads((out / "roa.json").read_text())
     assert data["certified_radius"] == 1890.0 and data["theorem_checked_runs"] == 2
     assert data["unresolved"] == []  # both runs finished: nothing left unchecked
+    assert {(c["radius_index"], c["run_index"]) for c in data["unsettled"]} == {(0, 0), (0, 1)}
+    assert all("no rate" in c["reasons"][0] for c in data["unsettled"])
     cons = data["contradictions"]
     assert {(c["radius_index"], c["run_index"], c["found_by"]) for c in cons} == \
-        {(0, 0, "kernel"), (0, 1, "kernel"), (0, 0, "validate"), (0, 1, "validate")}
+        {(0, 0, "validate"), (0, 1, "validate")}
     with open(out / "runs.csv", newline="") as fh:
         rows = {(int(r["radius_index"]), int(r["run_index"])): r for r in csv.DictReader(fh)}
     for c in cons:
@@ -270,6 +275,6 @@ def test_contradiction_reported_exit_5(tmp_path, capsys, monkeypatch, check_json
         assert c["seed"] == 0 and c["s"] == pytest.approx(1889.0, rel=1e-9)
         np.testing.assert_allclose(c["e1_0"], [float(row[f"e1_0_{n}"]) for n in
                                                ("x", "y", "z", "phi", "theta", "psi")])
-        if c["found_by"] == "validate":
-            assert any(r.startswith("e1 -> 0") for r in c["reasons"])
+        assert any("zeta1" in r for r in c["reasons"])
+        assert not any(r.startswith("e1 -> 0") for r in c["reasons"])
     assert (out / "roa.png").is_file() and (out / "roa.csv").is_file()

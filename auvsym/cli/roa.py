@@ -130,6 +130,11 @@ def _run(args) -> int:
               f"certified radius could not be checked (seed {c['seed']}, eta(0) = "
               f"{_vec(c['eta0'])}, nu(0) = {_vec(c['nu0'])}): {'; '.join(c['reasons'])}",
               file=sys.stderr)
+    if result.get("unsettled"):
+        print(f"auvsym: note: {len(result['unsettled'])} run(s) inside the certified radius "
+              f"stayed in the region but have not converged by the horizon (no "
+              f"contradiction: Theorem 2 gives e1 -> 0 with no rate; see roa.json "
+              f"`unsettled`, or pass a longer --horizon)", file=sys.stderr)
     label = result.get("outside_certificate_label")
     for c in result.get("outside_certificate", []):
         print(f"auvsym: {label}: run {c['run_index']} at radius {c['radius']:.6g} (seed "
