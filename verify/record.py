@@ -121,11 +121,6 @@ class CheckRecord:
         """The verdict holds and is certain: the theorem's predictions apply."""
         return self.verdict == "holds" and self.certain
 
-    def figure(self, key: str) -> Mapping[str, Any] | None:
-        """``bounds.<key>`` or None."""
-        value = self.bounds.get(key)
-        return value if isinstance(value, Mapping) else None
-
     def choice(self, key: str) -> Any:
         """``choices.<key>`` or None."""
         return self.choices.get(key)

@@ -426,8 +426,7 @@ def _h_ratio_bounds(b, z, h, s_grid, all_time: bool = False
     # value over the pieces (sound for every piece)
     ref = _first_angle(b.fn("h_taylor", [z], h), all_time)
     g_same = ref is not None and _first_angle(G, all_time) == ref
-    h_same = g_same and (second is None or _first_angle(
-        b.fn("d2h_dz_dw", [z], ca.vec(ca.jacobian(ca.vec(Jh), z[0:12]))), all_time) == ref)
+    h_same = g_same and (second is None or second[2] == ref)
     bests: list[np.ndarray | None] = []
     for s in s_grid:
         w1, _, n = _radial_weights(radii, float(s))
@@ -437,7 +436,7 @@ def _h_ratio_bounds(b, z, h, s_grid, all_time: bool = False
             first = _aligned(round_up(np.einsum("j,jp->p", w1, np.array(L1[:n]))), g_same)
         best = first
         if second is not None:
-            a0, lam2 = second
+            a0, lam2, _ = second
             _, w2, n2 = _radial_weights(radii2, float(s))
             if all(v is not None for v in lam2[:n2]):
                 lam = np.einsum("j,jp->p", w2, np.array(lam2[:n2]))
@@ -783,9 +782,10 @@ def _aligned(per_piece: np.ndarray, same: bool) -> np.ndarray:
 
 
 def _second_order(b, z, Jh, radii, all_time: bool = False
-                  ) -> tuple[np.ndarray, list[np.ndarray | None]] | None:
+                  ) -> tuple[np.ndarray, list[np.ndarray | None], object] | None:
     """Per time piece, sup ||dh/dz(0)||_2 and, per radius, lambda(r) (see
-    :func:`_h_ratio_bounds`); None when h is not linear in r or the second derivative's graph
+    :func:`_h_ratio_bounds`), and the first angle the second derivative's pieces split
+    (:func:`_first_angle`); None when h is not linear in r or the second derivative's graph
     is over :data:`CENTRED_MAX_INSTRUCTIONS`."""
     w = z[0:12]
     if ca.depends_on(ca.vec(ca.jacobian(ca.vec(Jh), z[12:18])), z[12:18]):
@@ -836,7 +836,7 @@ def _second_order(b, z, Jh, radii, all_time: bool = False
         sq = np.sum([cb[j] ** 2 for j in range(len(pairs), len(specs))], axis=0)
         rowwise = np.sqrt(sq) * (1 + 1e-12)
         lams.append(np.minimum(norm_up(C), rowwise))
-    return a0_piece, lams
+    return a0_piece, lams, _first_angle(GH, all_time)
 
 
 #: Above this size of the second derivative's SX graph the second-order form of rho is not

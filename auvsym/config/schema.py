@@ -445,9 +445,8 @@ class Config(_Model):
     def controller_settings(self) -> dict[str, Any]:
         """The settings the configured controller's factory takes: for ``rise_nn`` its
         validated ``gains`` and ``network``, for any other ``controller.settings``."""
-        if self.controller.type == "rise_nn":
-            return {"gains": self.gains, "network": self.network,
-                    **dict(self.controller.settings)}
+        if self.controller.type == "rise_nn":  # its settings hold nothing else (checked)
+            return {"gains": self.gains, "network": self.network}
         return dict(self.controller.settings)
 
 

@@ -155,13 +155,17 @@ class ControllerContext:
 
         return load_vehicle(self.vehicle, self.base_dir)
 
-    def require_rise_gains(self, key: str) -> Mapping[str, np.ndarray]:
-        """:attr:`rise_gains`, or a ConfigError naming ``controller.settings.<key>``, which
-        must then be given."""
+    def rise_gains_for(self, keys, given: Mapping[str, Any]) -> Mapping[str, np.ndarray] | None:
+        """The RISE gains the defaults of the ``keys`` not in ``given`` follow: None when
+        every key is given, else :attr:`rise_gains`, or a ConfigError naming the first
+        missing ``controller.settings.<key>`` when the config has none."""
+        missing = [k for k in keys if k not in given]
+        if not missing:
+            return None
         if self.rise_gains is None:
-            raise ConfigError(f"controller.settings.{key}: missing; with no RISE gains in the "
-                              f"config (controller.settings.gains of a rise_nn config) there "
-                              f"is no default to derive it from")
+            raise ConfigError(f"controller.settings.{missing[0]}: missing; with no RISE gains "
+                              f"in the config (controller.settings.gains of a rise_nn config) "
+                              f"there is no default to derive it from")
         return self.rise_gains
 
 

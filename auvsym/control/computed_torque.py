@@ -119,8 +119,8 @@ def from_settings(settings, context: ControllerContext, vehicle=None) -> Compute
     vehicle = context.nominal_vehicle() if vehicle is None else vehicle
     given = {key: vector6(getattr(s, key), key) for key in ("kp", "kd")
              if getattr(s, key) is not None}
-    missing = [key for key in ("kp", "kd") if key not in given]
-    g = default_gains(context.require_rise_gains(missing[0]), vehicle.M) if missing else {}
+    rise = context.rise_gains_for(("kp", "kd"), given)
+    g = default_gains(rise, vehicle.M) if rise is not None else {}
     g.update(given)
     return ComputedTorque(vehicle, g["kp"], g["kd"])
 

@@ -129,8 +129,8 @@ def from_settings(settings, context: ControllerContext) -> PID:
     s = validated_settings(PIDSettings, settings)
     given = {key: vector6(getattr(s, key), key, positive=key != "ki")
              for key in ("kp", "ki", "kd", "integral_limit") if getattr(s, key) is not None}
-    missing = [key for key in ("kp", "ki", "kd") if key not in given]
-    g = default_gains(context.require_rise_gains(missing[0])) if missing else {}
+    rise = context.rise_gains_for(("kp", "ki", "kd"), given)
+    g = default_gains(rise) if rise is not None else {}
     g.update(given)
     if "integral_limit" not in g:
         with np.errstate(divide="ignore"):

@@ -111,9 +111,8 @@ def from_settings(settings, context: ControllerContext) -> Rise:
     s = validated_settings(RiseSettings, settings)
     given = {key: vector6(getattr(s, key), key) for key in GAIN_NAMES
              if getattr(s, key) is not None}
-    missing = [key for key in GAIN_NAMES if key not in given]
-    base = context.require_rise_gains(missing[0]) if missing else {}
-    return Rise({**{k: np.array(base[k], float) for k in missing}, **given},
+    base = context.rise_gains_for(GAIN_NAMES, given) or {}
+    return Rise({**{k: np.array(v, float) for k, v in base.items()}, **given},
                 cos_min=context.cos_min)
 
 

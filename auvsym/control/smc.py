@@ -120,8 +120,7 @@ def from_settings(settings, context: ControllerContext, vehicle=None) -> Sliding
     given = {key: vector6(value, key)
              for key, value in (("lambda", s.lambda_), ("k", s.k), ("phi", s.phi))
              if value is not None}
-    missing = [key for key in ("lambda", "k") if key not in given]
-    rise = context.require_rise_gains(missing[0]) if missing else None
+    rise = context.rise_gains_for(("lambda", "k"), given)
     g = default_gains(rise) if rise is not None else {"phi": np.full(6, DEFAULT_PHI)}
     g.update(given)
     if rise is not None and s.phi is not None and s.k is None:
